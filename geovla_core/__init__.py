@@ -1,0 +1,58 @@
+"""geovla: geometry-aware pretraining for vision-language-action driving planners (Geo-VLA).
+
+Public API (what plugins may import)::
+
+    from geovla_core import hookimpl, apply, get_registry
+    from geovla_core import PlanningInput, EgoState, Command, Trajectory
+    from geovla_core import Backbone, BackboneOutput, PromptBuilder, ActionDecoder, Planner, VLAPlanner
+
+Heavy parts (the training recipe) are imported on first use, so ``import geovla_core`` stays fast.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .errors import (
+    ConfigError,
+    DatasetError,
+    GeovlaError,
+    MapError,
+    PluginError,
+    RegistrationError,
+    TrajectoryError,
+    UnknownNameError,
+    ValidationError,
+)
+from .hookspecs import hookimpl
+from .planner import (
+    ActionDecoder,
+    Backbone,
+    BackboneOutput,
+    LoraTargets,
+    NavsimPromptBuilder,
+    Planner,
+    PromptBuilder,
+    VLAPlanner,
+    check_planner,
+    images_to_tensor,
+)
+from .plugins import get_plugin_manager, get_registry, register_plugin, unregister_plugin
+from .types import Command, EgoState, PlanningInput, Trajectory, stack_inputs
+from .version import API_VERSION, __version__
+
+__all__ = [
+    "API_VERSION", "ActionDecoder", "Backbone", "BackboneOutput", "Command", "ConfigError", "DatasetError",
+    "EgoState", "GeovlaError", "LoraTargets", "MapError", "NavsimPromptBuilder", "Planner", "PlanningInput",
+    "PluginError", "PromptBuilder", "RegistrationError", "Trajectory", "TrajectoryError", "UnknownNameError",
+    "VLAPlanner", "ValidationError", "__version__", "apply", "check_planner", "get_plugin_manager",
+    "get_registry", "hookimpl", "images_to_tensor", "register_plugin", "stack_inputs", "unregister_plugin",
+]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "apply":
+        from .recipe.apply import apply
+
+        return apply
+    raise AttributeError(f"module 'geovla_core' has no attribute {name!r}")

@@ -1,0 +1,131 @@
+"""Every hook a geovla plugin can implement.
+
+All hooks are callback style: geovla calls the hook with a ``register`` function and the plugin calls
+``register(name, thing)`` once per thing it provides. New keyword arguments can be added to
+``register`` later without breaking plugins. Every hook name starts with ``geovla_``.
+
+A minimal plugin module::
+
+    from geovla_core import hookimpl
+
+    geovla_api = ">=1.0,<2"          # the core API versions this plugin supports
+
+    @hookimpl
+    def geovla_register_planners(register):
+        register("my-planner", build_my_planner)   # build_my_planner(config: dict | None) -> planner
+
+exposed through an entry point in its ``pyproject.toml``::
+
+    [project.entry-points.geovla]
+    my_planner = "my_package.plugin"
+
+The built-in scorers, map readers and Geo-QA generators are registered through these same hooks
+(see ``geovla_core/_builtin_plugins.py``).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import pluggy
+
+PROJECT_NAME = "geovla"
+
+hookspec = pluggy.HookspecMarker(PROJECT_NAME)
+hookimpl = pluggy.HookimplMarker(PROJECT_NAME)
+
+Register = Callable[..., None]
+
+
+@hookspec
+def geovla_register_backbones(register: Register) -> None:
+    """Register vision-language backbone families.
+
+    Arguments:
+        register: ``register(name: str, factory, *, description: str = "")``. ``factory(config: dict |
+            None = None)`` returns an object satisfying :class:`geovla_core.planner.Backbone` (an
+            ``nn.Module``). ``config`` may name a local ``pretrained`` path to load with
+            ``from_pretrained``, or a model config to build from.
+
+    Returns: nothing; registrations go through ``register``.
+
+    Example::
+
+        @hookimpl
+        def geovla_register_backbones(register):
+            register("llava", LlavaBackbone.from_config, description="CLIP/SigLIP + Llama/Qwen2")
+    """
+
+
+@hookspec
+def geovla_register_planners(register: Register) -> None:
+    """Register planners (a backbone, a prompt builder and an action decoder put together).
+
+    Arguments:
+        register: ``register(name: str, factory, *, description: str = "")``. ``factory(config: dict |
+            None = None)`` returns an object satisfying :class:`geovla_core.planner.Planner`.
+
+    Returns: nothing.
+
+    Example::
+
+        @hookimpl
+        def geovla_register_planners(register):
+            register("dynvla", build_dynvla_planner, description="FAST-token autoregressive decoder")
+    """
+
+
+@hookspec
+def geovla_register_scorers(register: Register) -> None:
+    """Register trajectory scorers (closed-loop-style metrics such as NAVSIM's PDMS, open-loop L2).
+
+    Arguments:
+        register: ``register(name: str, factory, *, description: str = "")``. ``factory(**options)``
+            returns a scorer object with ``score(scenes, predictions) -> result``.
+
+    Returns: nothing.
+
+    Example::
+
+        @hookimpl
+        def geovla_register_scorers(register):
+            register("pdms", PDMScorer, description="NAVSIM v1.1 PDM score")
+    """
+
+
+@hookspec
+def geovla_register_map_sources(register: Register) -> None:
+    """Register readers of road-map file formats.
+
+    Arguments:
+        register: ``register(name: str, source, *, description: str = "")``. ``source`` has
+            ``suffixes: tuple[str, ...]``, ``can_load(path) -> bool`` and ``load(path) -> RoadMap``,
+            and may have ``load_tracks(path) -> list[LoggedTrack]`` for logged traffic.
+
+    Returns: nothing.
+
+    Example::
+
+        @hookimpl
+        def geovla_register_map_sources(register):
+            register("opendrive", OpenDriveSource(), description="ASAM OpenDRIVE .xodr")
+    """
+
+
+@hookspec
+def geovla_register_qa_generators(register: Register) -> None:
+    """Register Geo-QA generators (question-answer pairs about a scene).
+
+    Arguments:
+        register: ``register(name: str, generator, *, description: str = "")``. ``generator`` has
+            ``category: str``, ``kind: str`` (``"static"`` or ``"dynamic"``) and
+            ``generate(scene, rng) -> QAPair | None`` (None when the category has no meaningful answer).
+
+    Returns: nothing.
+
+    Example::
+
+        @hookimpl
+        def geovla_register_qa_generators(register):
+            register("boundary", BoundaryQA(), description="distances to the road boundaries")
+    """

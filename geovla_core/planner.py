@@ -1,0 +1,225 @@
+"""The planner contract: the paper's decomposition of a VLA planner (section 3.1).
+
+    P_t = P(H_t, s_t, c_t)              PromptBuilder
+    F_t = Phi(I_t, P_t)                 Backbone        (B, K, d_h)
+    Y_t = Pi(F_t, H_t, s_t, c_t)        ActionDecoder   (B, n, 3)
+
+These are :class:`typing.Protocol` classes, so a planner written elsewhere satisfies them by shape
+alone ("duck typing"): nothing here has to be inherited. ``Backbone`` and ``ActionDecoder`` are
+expected to be ``torch.nn.Module`` objects as well, because the recipe trains their parameters.
+``isinstance(obj, Backbone)`` works (runtime-checkable) and checks method names only;
+:func:`check_planner` gives the precise list of what is missing.
+
+Tensor conventions: images ``(B, 3, H, W)`` float32 in [0, 1] (see :func:`images_to_tensor`);
+history ``(B, m, 3)``; ego state ``(B, 4)`` = (vx, vy, ax, ay); command ``(B,)`` int64 in NAVSIM's
+order (0 left, 1 straight, 2 right, 3 unknown); trajectories ``(B, n, 3)`` in the ego frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence, runtime_checkable
+
+import numpy as np
+import torch
+
+from .errors import ValidationError
+from .types import Command, EgoState, PlanningInput, Trajectory, stack_inputs
+
+
+@dataclass
+class BackboneOutput:
+    """Hidden states F handed to the action decoder, with the mask of valid tokens."""
+
+    hidden_states: torch.Tensor  # (B, K, d_h)
+    attention_mask: torch.Tensor  # (B, K), 1 where the token is real
+
+    def mean_pool(self) -> torch.Tensor:
+        """Mean over valid tokens: ``(B, d_h)``."""
+        m = self.attention_mask.to(self.hidden_states.dtype).unsqueeze(-1)
+        return (self.hidden_states * m).sum(1) / m.sum(1).clamp_min(1.0)
+
+
+@dataclass
+class LoraTargets:
+    """Module names (or name suffixes, as peft's ``target_modules`` accepts) that LoRA may adapt."""
+
+    vision: list[str] = field(default_factory=list)
+    llm: list[str] = field(default_factory=list)
+
+    @property
+    def all(self) -> list[str]:
+        return [*self.vision, *self.llm]
+
+
+@runtime_checkable
+class Backbone(Protocol):
+    """Phi: the vision-language backbone, plus what stage 1 (geometry-aware pretraining) needs."""
+
+    hidden_size: int  # d_h of F
+    vision_feature_dim: int  # size of pool_vision's output
+    text_feature_dim: int  # size of pool_text's output
+
+    def encode(self, images: torch.Tensor, prompts: Sequence[str]) -> BackboneOutput:
+        """F = Phi(I, P): hidden states of the image and the driving prompt (last layer by default)."""
+        ...
+
+    def pool_vision(self, images: torch.Tensor) -> torch.Tensor:
+        """Pool(E_v(I)): mean of the vision encoder's tokens, ``(B, vision_feature_dim)``."""
+        ...
+
+    def pool_text(self, texts: Sequence[str]) -> torch.Tensor:
+        """Pool(E_l(T)): mean of the text path's hidden states over valid tokens, ``(B, text_feature_dim)``."""
+        ...
+
+    def qa_loss(self, images: torch.Tensor, questions: Sequence[str], answers: Sequence[str]) -> torch.Tensor:
+        """Autoregressive loss on answer tokens only, normalised by the batch's total answer tokens."""
+        ...
+
+    def lora_targets(self) -> LoraTargets:
+        """Names of the vision-encoder and LLM submodules LoRA may target."""
+        ...
+
+
+@runtime_checkable
+class PromptBuilder(Protocol):
+    """P(H, s, c): turns the ego context into the driving prompt text."""
+
+    def __call__(self, history: np.ndarray, ego_state: EgoState, command: Command) -> str: ...
+
+
+@runtime_checkable
+class ActionDecoder(Protocol):
+    """Pi: hidden states and ego context to a trajectory, trained with the planner's own loss."""
+
+    num_poses: int
+    interval_s: float
+
+    def predict(
+        self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor, command: torch.Tensor
+    ) -> torch.Tensor:
+        """``(B, num_poses, 3)`` future poses in the ego frame (always finite)."""
+        ...
+
+    def loss(
+        self,
+        features: BackboneOutput,
+        history: torch.Tensor,
+        ego_state: torch.Tensor,
+        command: torch.Tensor,
+        target: torch.Tensor,
+    ) -> torch.Tensor:
+        """The planner's original imitation loss against the expert ``target`` ``(B, num_poses, 3)``."""
+        ...
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """Backbone + prompt builder + decoder, with the planner's unchanged inference interface."""
+
+    backbone: Backbone
+    prompt_builder: PromptBuilder
+    decoder: ActionDecoder
+
+    def plan(self, inputs: PlanningInput) -> Trajectory: ...
+
+
+_REQUIRED = {
+    "backbone": ("encode", "pool_vision", "pool_text", "qa_loss", "lora_targets", "parameters"),
+    "decoder": ("predict", "loss", "parameters"),
+}
+
+
+def check_planner(planner: object) -> None:
+    """Raise :class:`ValidationError` listing everything ``planner`` lacks to satisfy the contract."""
+    problems: list[str] = []
+    for attr in ("backbone", "prompt_builder", "decoder"):
+        if not hasattr(planner, attr):
+            problems.append(f"no attribute '{attr}'")
+    for attr, methods in _REQUIRED.items():
+        part = getattr(planner, attr, None)
+        if part is None:
+            continue
+        problems += [f"{attr} has no method '{m}'" for m in methods if not callable(getattr(part, m, None))]
+    if hasattr(planner, "prompt_builder") and not callable(planner.prompt_builder):
+        problems.append("prompt_builder is not callable")
+    if not callable(getattr(planner, "plan", None)):
+        problems.append("no method 'plan(PlanningInput) -> Trajectory'")
+    if problems:
+        raise ValidationError(
+            f"{type(planner).__name__} does not satisfy the geovla planner contract: " + "; ".join(problems)
+        )
+
+
+def images_to_tensor(images: np.ndarray | Sequence[np.ndarray]) -> torch.Tensor:
+    """``(B, H, W, 3)`` uint8 RGB to ``(B, 3, H, W)`` float32 in [0, 1]."""
+    arr = np.asarray(images)
+    if arr.ndim == 3:
+        arr = arr[None]
+    if arr.ndim != 4 or arr.shape[-1] != 3:
+        raise ValidationError(f"images must be (B, H, W, 3) RGB, got shape {arr.shape}")
+    return torch.from_numpy(np.ascontiguousarray(arr)).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+def format_history(history: np.ndarray) -> str:
+    """ReCogDrive's history lines: ``- t-3: (x, y, heading)`` oldest first."""
+    m = len(history)
+    return "\n".join(
+        f"   - t-{m - 1 - i}: ({x:.2f}, {y:.2f}, {h:.2f})" for i, (x, y, h) in enumerate(np.asarray(history))
+    )
+
+
+_COMMAND_TEXT = {
+    Command.LEFT: "TURN LEFT",
+    Command.STRAIGHT: "GO STRAIGHT",
+    Command.RIGHT: "TURN RIGHT",
+    Command.UNKNOWN: "UNKNOWN",
+}
+
+
+class NavsimPromptBuilder:
+    """The ReCogDrive-style driving prompt (velocity and acceleration go to the decoder, not the text)."""
+
+    def __call__(self, history: np.ndarray, ego_state: EgoState, command: Command) -> str:
+        return (
+            "<image>\nAs an autonomous driving system, predict the vehicle's trajectory based on:\n"
+            "1. Visual perception from front camera view\n"
+            f"2. Historical motion context (last {len(history)} timesteps):\n{format_history(history)}\n"
+            f"3. Active navigation command: [{_COMMAND_TEXT[Command.parse(command)]}]"
+        )
+
+
+class VLAPlanner(torch.nn.Module):
+    """The reference composition of the three parts; any object with the same attributes works too."""
+
+    def __init__(self, backbone: Backbone, decoder: ActionDecoder, prompt_builder: PromptBuilder | None = None):
+        super().__init__()
+        self.backbone = backbone
+        self.decoder = decoder
+        self.prompt_builder = prompt_builder or NavsimPromptBuilder()
+
+    def prompts(self, inputs: Sequence[PlanningInput]) -> list[str]:
+        return [self.prompt_builder(x.history, x.ego_state, x.command) for x in inputs]
+
+    @torch.no_grad()
+    def plan_batch(self, inputs: Sequence[PlanningInput]) -> list[Trajectory]:
+        batch = stack_inputs(inputs)
+        device = next(self.decoder.parameters()).device
+        feats = self.backbone.encode(images_to_tensor(batch["images"]).to(device), self.prompts(inputs))
+        poses = self.decoder.predict(
+            feats,
+            torch.from_numpy(batch["history"]).to(device),
+            torch.from_numpy(batch["ego_state"]).to(device),
+            torch.from_numpy(batch["command"]).to(device),
+        )
+        out = poses.detach().float().cpu().numpy()
+        return [Trajectory(p, interval_s=self.decoder.interval_s) for p in out]
+
+    def plan(self, inputs: PlanningInput) -> Trajectory:
+        """The planner's unchanged inference interface: one input, one trajectory."""
+        was_training = self.training
+        self.eval()
+        try:
+            return self.plan_batch([inputs])[0]
+        finally:
+            self.train(was_training)
