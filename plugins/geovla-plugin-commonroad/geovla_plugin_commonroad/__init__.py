@@ -1,0 +1,7 @@
+"""geovla map source for CommonRoad XML (2020a and 2018b), written on lxml."""
+
+from .lanelets import read_roadmap
+from .obstacles import read_tracks
+from .plugin import CommonRoadSource, geovla_api
+
+__all__ = ["CommonRoadSource", "geovla_api", "read_roadmap", "read_tracks"]
