@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Installs geovla-core, every plugin under plugins/ and every adapter under adapters/ (editable) into
+# the active Python environment. On this project's CPU machines torch 2.13.0 is pinned here (a wheel
+# on local disk); pyproject ranges stay open (torch>=2.4). Set GEOVLA_TORCH_SPEC to choose another.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+python -m pip install --quiet --upgrade pip
+python -m pip install --quiet "${GEOVLA_TORCH_SPEC:-torch==2.13.0}"
+args=(-e ".[test]")
+for pkg in plugins/*/ adapters/*/; do
+  [ -f "$pkg/pyproject.toml" ] && args+=(-e "$pkg")
+done
+python -m pip install --quiet "${args[@]}"
+echo "installed: geovla-core and ${#args[@]} editable packages in total"
