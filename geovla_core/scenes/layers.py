@@ -1,0 +1,189 @@
+"""What the camera draws of a :class:`RoadMap`, prepared once per map: drivable surface, walkways,
+lane markings split by line type (dashes cut along arc length), curbs, road borders and crosswalks.
+
+Marking rules (maps often leave line types unknown):
+
+* ``solid`` / ``dashed`` boundaries are drawn as such; ``virtual`` boundaries are never drawn;
+* an ``unknown`` boundary between two same-direction lanes is drawn dashed, between opposite-direction
+  lanes solid; inside intersections unknown boundaries are not drawn;
+* the outer edges of the road come from :attr:`RoadMap.road_edges`: ``curb`` and ``road_border`` edges
+  are drawn as curb / border strips, ``solid`` / ``dashed`` edges as markings;
+* a boundary shared by two lanes is drawn once.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from scipy.spatial import cKDTree
+from shapely.geometry import Polygon
+
+from geovla_core.maps import LineType, RoadMap
+from geovla_core.maps.geometry import arc_lengths, substring
+
+__all__ = ["DASH_LENGTH_M", "DASH_GAP_M", "MARKING_WIDTH_M", "MapLayers", "map_layers", "dash_pieces"]
+
+DASH_LENGTH_M = 3.0
+DASH_GAP_M = 6.0
+MARKING_WIDTH_M = 0.15
+CURB_WIDTH_M = 0.3
+BORDER_WIDTH_M = 0.3
+
+
+def dash_pieces(points: np.ndarray, on: float = DASH_LENGTH_M, off: float = DASH_GAP_M) -> list[np.ndarray]:
+    """The painted pieces of a dashed line: ``on`` metres every ``on + off`` metres of arc length,
+    starting with paint at the line's first point."""
+    cum = arc_lengths(points)
+    starts = np.arange(0.0, cum[-1], on + off)
+    return [substring(points, s, min(s + on, cum[-1]), cum) for s in starts if min(s + on, cum[-1]) - s > 0.05]
+
+
+SAMPLE_SPACING_M = 0.1
+
+
+@dataclass
+class _Lines:
+    """A set of polylines, densely sampled (every ``SAMPLE_SPACING_M``) into a KD-tree.
+
+    Point-to-line distance is then one nearest-neighbour query; sampling overestimates it by at most
+    half the spacing, which :meth:`near` adds to the tolerance.
+    """
+
+    lines: list[np.ndarray]
+    tree: cKDTree | None
+
+    @classmethod
+    def of(cls, lines: list[np.ndarray]) -> "_Lines":
+        pts = [_densify(p, SAMPLE_SPACING_M) for p in lines]
+        return cls(lines, cKDTree(np.concatenate(pts)) if pts else None)
+
+    def near(self, xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """Bool mask of points within ``dist`` (per point) of any line."""
+        if self.tree is None or len(xy) == 0:
+            return np.zeros(len(xy), dtype=bool)
+        tol = np.sqrt(np.asarray(dist, dtype=np.float64) ** 2 + (SAMPLE_SPACING_M / 2.0) ** 2)
+        d, _ = self.tree.query(xy, k=1, distance_upper_bound=float(np.max(tol)))
+        return d <= tol
+
+
+def _densify(points: np.ndarray, step: float) -> np.ndarray:
+    cum = arc_lengths(points)
+    n = max(int(np.ceil(cum[-1] / step)) + 1, 2)
+    s = np.linspace(0.0, cum[-1], n)
+    return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
+
+
+@dataclass
+class _Polys:
+    """A union of polygons, prepared for fast point-in-polygon tests."""
+
+    geom: object
+
+    @classmethod
+    def of(cls, polys: list) -> "_Polys":
+        polys = [p for p in polys if p is not None and not p.is_empty]
+        g = shapely.union_all(polys) if polys else Polygon()
+        shapely.prepare(g)
+        return cls(g)
+
+    def contains(self, xy: np.ndarray) -> np.ndarray:
+        if self.geom.is_empty or len(xy) == 0:
+            return np.zeros(len(xy), dtype=bool)
+        return shapely.contains_xy(self.geom, xy[:, 0], xy[:, 1])
+
+
+@dataclass
+class _Crosswalk:
+    polygon: _Polys
+    origin: np.ndarray
+    axis: np.ndarray  # unit vector along the long side: zebra bars alternate along it
+
+
+@dataclass
+class MapLayers:
+    """Geometry to render, in map coordinates."""
+
+    drivable: _Polys
+    walkway: _Polys
+    solid: _Lines
+    dashed: _Lines
+    curbs: _Lines
+    borders: _Lines
+    crosswalks: list[_Crosswalk]
+    dashed_full: list[np.ndarray]  # the dashed lines before cutting (for tests and the bird's-eye view)
+
+
+def _marking_type(rmap: RoadMap, lane, side: str) -> LineType | None:
+    """Line type to paint for ``lane``'s ``side`` boundary, or None (not painted here)."""
+    bound = lane.left if side == "left" else lane.right
+    nb = lane.left_neighbor if side == "left" else lane.right_neighbor
+    same = lane.left_same_direction if side == "left" else lane.right_same_direction
+    t = bound.line_type
+    if nb is None:
+        return None  # an outer edge: painted from road_edges
+    # drawn once: the right bound of a lane equals the left bound of its same-direction right neighbour;
+    # of two opposite lanes sharing a left bound, the smaller id paints it
+    if side == "right" and same:
+        return None
+    if side == "left" and not same and str(nb) < lane.id:
+        return None
+    if t in (LineType.SOLID, LineType.DASHED):
+        return t
+    if t in (LineType.CURB, LineType.ROAD_BORDER):
+        return t
+    if t == LineType.VIRTUAL or lane.in_intersection:
+        return None
+    return LineType.DASHED if same else LineType.SOLID
+
+
+def _build(rmap: RoadMap) -> MapLayers:
+    solid: list[np.ndarray] = []
+    dashed_full: list[np.ndarray] = []
+    curbs: list[np.ndarray] = []
+    borders: list[np.ndarray] = []
+
+    def add(points: np.ndarray, t: LineType) -> None:
+        target = {LineType.SOLID: solid, LineType.DASHED: dashed_full, LineType.CURB: curbs,
+                  LineType.ROAD_BORDER: borders}.get(t)
+        if target is not None:
+            target.append(points)
+
+    for lane in rmap.lanes.values():
+        if not lane.drivable:
+            continue
+        for side in ("left", "right"):
+            t = _marking_type(rmap, lane, side)
+            if t is not None:
+                add((lane.left if side == "left" else lane.right).points, t)
+    for edge in rmap.road_edges:
+        add(edge.points, edge.line_type)
+    dashes = [piece for line in dashed_full for piece in dash_pieces(line)]
+    walk = [lane.polygon for lane in rmap.lanes.values() if not lane.drivable]
+    walk += [a.polygon for a in rmap.areas.values() if a.area_type not in ("parking", "drivable")]
+    drivable = [rmap.drivable_area] + [a.polygon for a in rmap.areas.values() if a.area_type in ("parking", "drivable")]
+    crosswalks = []
+    for c in rmap.crosswalks.values():
+        rect = c.polygon.minimum_rotated_rectangle
+        pts = np.asarray(rect.exterior.coords)[:4] if hasattr(rect, "exterior") else np.zeros((4, 2))
+        e1, e2 = pts[1] - pts[0], pts[2] - pts[1]
+        axis = e1 if np.linalg.norm(e1) >= np.linalg.norm(e2) else e2
+        axis = axis / max(np.linalg.norm(axis), 1e-9)
+        crosswalks.append(_Crosswalk(_Polys.of([c.polygon]), pts[0], axis))
+    return MapLayers(
+        drivable=_Polys.of(drivable), walkway=_Polys.of(walk), solid=_Lines.of(solid), dashed=_Lines.of(dashes),
+        curbs=_Lines.of(curbs), borders=_Lines.of(borders), crosswalks=crosswalks, dashed_full=dashed_full,
+    )
+
+
+_CACHE: "weakref.WeakKeyDictionary[RoadMap, MapLayers]" = weakref.WeakKeyDictionary()
+
+
+def map_layers(rmap: RoadMap) -> MapLayers:
+    """The render layers of ``rmap`` (built on first use, then cached while the map lives)."""
+    layers = _CACHE.get(rmap)
+    if layers is None:
+        layers = _CACHE[rmap] = _build(rmap)
+    return layers

@@ -1,0 +1,180 @@
+"""Front-view rendering: one ray per (sub)pixel, flat ground, agents as 3-D boxes, z-buffered.
+
+Every ray that meets the ground is classified against the map's render layers (road surface,
+walkways, crosswalk bars, curbs, borders, solid and dashed markings); every ray is intersected with
+every agent box (slab method, vectorised over rays x boxes) and the nearest hit wins over the ground,
+which gives exact occlusion between boxes and of the road by boxes. Markings are at least about one
+output pixel wide at any distance (a pixel counts as marking when the line passes within half the
+pixel's ground footprint), so distant lines do not vanish. Everything is numpy/shapely, no randomness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from geovla_core.errors import ValidationError
+from geovla_core.maps import RoadMap
+
+from .camera import Camera, CameraConfig
+from .frames import ego_to_world_points
+from .layers import BORDER_WIDTH_M, CURB_WIDTH_M, MARKING_WIDTH_M, map_layers
+
+__all__ = ["Label", "Boxes", "render_front", "PALETTE", "TYPE_COLORS", "TYPE_HEIGHTS"]
+
+
+class Label:
+    """Per-pixel class codes of :func:`render_front`'s label image, ordered by drawing priority."""
+
+    SKY, OFFROAD, WALKWAY, ROAD, CROSSWALK, BORDER, CURB, DASHED, SOLID, AGENT = range(10)
+    MARKINGS = (DASHED, SOLID)
+
+
+PALETTE = {
+    Label.OFFROAD: (92, 108, 78),
+    Label.WALKWAY: (150, 146, 138),
+    Label.ROAD: (70, 70, 76),
+    Label.CROSSWALK: (222, 222, 216),
+    Label.BORDER: (128, 120, 106),
+    Label.CURB: (188, 188, 180),
+    Label.DASHED: (236, 236, 230),
+    Label.SOLID: (236, 236, 230),
+}
+SKY_TOP = np.array([108.0, 148.0, 200.0])
+SKY_HORIZON = np.array([192.0, 206.0, 222.0])
+
+TYPE_COLORS = {
+    "vehicle": (52, 86, 168), "car": (52, 86, 168), "truck": (176, 122, 52), "bus": (186, 150, 40),
+    "pedestrian": (200, 62, 62), "bicycle": (62, 160, 92), "motorcycle": (62, 160, 92),
+}
+TYPE_HEIGHTS = {"vehicle": 1.6, "car": 1.6, "truck": 3.4, "bus": 3.2, "pedestrian": 1.75, "bicycle": 1.7,
+                "motorcycle": 1.5}
+_DEFAULT_COLOR = (150, 150, 64)
+_FACE_SHADE = np.array([0.80, 0.92, 1.15])  # hit on an x face (front/back), y face (side), z face (top)
+
+
+@dataclass(frozen=True)
+class Boxes:
+    """Agent boxes in the ego frame: centres (M, 2), headings (M,), sizes (M, 3) = length, width,
+    height, colours (M, 3) uint8."""
+
+    centers: np.ndarray
+    headings: np.ndarray
+    sizes: np.ndarray
+    colors: np.ndarray
+
+    @classmethod
+    def empty(cls) -> "Boxes":
+        return cls(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3), np.uint8))
+
+    @classmethod
+    def from_agents(cls, centers, headings, lengths, widths, types) -> "Boxes":
+        """Boxes of agents of the given types (height and colour from the type)."""
+        types = [str(t).lower() for t in types]
+        heights = np.array([TYPE_HEIGHTS.get(t, 1.6) for t in types], dtype=np.float64)
+        sizes = np.column_stack([np.asarray(lengths, float), np.asarray(widths, float), heights]).reshape(-1, 3)
+        colors = np.array([TYPE_COLORS.get(t, _DEFAULT_COLOR) for t in types], dtype=np.uint8).reshape(-1, 3)
+        return cls(np.asarray(centers, float).reshape(-1, 2), np.asarray(headings, float).reshape(-1), sizes, colors)
+
+
+def _ray_boxes(rays: np.ndarray, origin: np.ndarray, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest box hit per ray: ``(t, box index, face axis)``; ``t = inf`` where no box is hit."""
+    P = len(rays)
+    if len(boxes.headings) == 0:
+        return np.full(P, np.inf), np.full(P, -1), np.zeros(P, int)
+    c, s = np.cos(boxes.headings), np.sin(boxes.headings)  # (M,)
+    rel = origin[:2][None, :] - boxes.centers  # (M, 2)
+    o = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1],
+                  np.full(len(c), origin[2])], axis=-1)  # (M, 3) origin in box frames
+    d = np.stack([rays[:, None, 0] * c + rays[:, None, 1] * s, -rays[:, None, 0] * s + rays[:, None, 1] * c,
+                  np.broadcast_to(rays[:, None, 2], (P, len(c)))], axis=-1)  # (P, M, 3)
+    half = boxes.sizes[:, :2] / 2.0
+    lo = np.column_stack([-half, np.zeros(len(c))])
+    hi = np.column_stack([half, boxes.sizes[:, 2]])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        t1 = (lo[None] - o[None]) * inv
+        t2 = (hi[None] - o[None]) * inv
+    t1 = np.where(np.isnan(t1), -np.inf, t1)
+    t2 = np.where(np.isnan(t2), np.inf, t2)
+    tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
+    t_near, t_far = tmin.max(axis=2), tmax.min(axis=2)
+    hit = (t_near <= t_far) & (t_near > 1e-6)
+    t_hit = np.where(hit, t_near, np.inf)  # (P, M)
+    k = np.argmin(t_hit, axis=1)
+    t_best = t_hit[np.arange(P), k]
+    face = np.argmax(tmin[np.arange(P), k], axis=1)
+    return t_best, np.where(np.isfinite(t_best), k, -1), face
+
+
+def render_front(
+    rmap: RoadMap | None,
+    ego_pose: np.ndarray,
+    boxes: Boxes | None = None,
+    camera: Camera | CameraConfig | None = None,
+    *,
+    return_labels: bool = False,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Render the front view of an ego at world rear-axle ``ego_pose`` = (x, y, heading).
+
+    Returns the ``(H, W, 3)`` uint8 RGB image, and with ``return_labels`` also the ``(H, W)`` uint8
+    :class:`Label` image (per output pixel, the highest-priority class among its sub-pixels).
+    """
+    cam = camera if isinstance(camera, Camera) else Camera(camera)
+    cfg = cam.config
+    pose = np.asarray(ego_pose, dtype=np.float64).reshape(-1)
+    if pose.shape != (3,) or not np.isfinite(pose).all():
+        raise ValidationError(f"ego_pose must be 3 finite numbers (x, y, heading), got {ego_pose!r}")
+    grid = cam.ground_grid
+    P = len(grid.rays)
+    labels = np.full(P, Label.SKY, dtype=np.uint8)
+    rgb = np.empty((P, 3), dtype=np.float64)
+    # sky gradient by ray elevation
+    elev = grid.rays[:, 2] / np.linalg.norm(grid.rays, axis=1)
+    w_sky = np.clip(elev / 0.35, 0.0, 1.0)[:, None]
+    rgb[:] = SKY_HORIZON * (1 - w_sky) + SKY_TOP * w_sky
+
+    g = np.flatnonzero(grid.hits_ground)
+    lab_g = np.full(len(g), Label.OFFROAD, dtype=np.uint8)
+    if rmap is not None and len(g):
+        layers = map_layers(rmap)
+        xy = ego_to_world_points(grid.ground_xy[g], pose)
+        foot = grid.footprint[g]
+        lab_g[layers.walkway.contains(xy)] = Label.WALKWAY
+        road = layers.drivable.contains(xy)
+        lab_g[road] = Label.ROAD
+        for cw in layers.crosswalks:
+            inside = cw.polygon.contains(xy)
+            if inside.any():
+                along = (xy[inside] - cw.origin) @ cw.axis
+                bars = np.floor(along / 0.5).astype(int) % 2 == 0
+                idx = np.flatnonzero(inside)
+                lab_g[idx[bars]] = Label.CROSSWALK
+                lab_g[idx[~bars]] = Label.ROAD
+        for lines, width, lab in ((layers.borders, BORDER_WIDTH_M, Label.BORDER),
+                                  (layers.curbs, CURB_WIDTH_M, Label.CURB),
+                                  (layers.dashed, MARKING_WIDTH_M, Label.DASHED),
+                                  (layers.solid, MARKING_WIDTH_M, Label.SOLID)):
+            lab_g[lines.near(xy, np.maximum(width / 2.0, 0.5 * foot))] = lab
+    labels[g] = lab_g
+    ground_rgb = np.array([PALETTE.get(int(k), (0, 0, 0)) for k in range(10)], dtype=np.float64)[lab_g]
+    fog = (np.clip(grid.ground_t[g] / cfg.max_range, 0.0, 1.0) ** 2 * 0.65)[:, None]
+    rgb[g] = ground_rgb * (1 - fog) + SKY_HORIZON * fog
+
+    if boxes is not None and len(boxes.headings):
+        t_box, k, face = _ray_boxes(grid.rays, cam.position, boxes)
+        front = t_box < grid.ground_t  # ground_t is inf for sky rays
+        if front.any():
+            col = boxes.colors[k[front]].astype(np.float64) * _FACE_SHADE[face[front]][:, None]
+            fog_b = (np.clip(t_box[front] / cfg.max_range, 0.0, 1.0) ** 2 * 0.65)[:, None]
+            rgb[front] = np.clip(col, 0, 255) * (1 - fog_b) + SKY_HORIZON * fog_b
+            labels[front] = Label.AGENT
+
+    s = cfg.supersample
+    H, W = cfg.height, cfg.width
+    img = rgb.reshape(H, s, W, s, 3).mean(axis=(1, 3))
+    img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    if not return_labels:
+        return img
+    return img, labels.reshape(H, s, W, s).max(axis=(1, 3))
