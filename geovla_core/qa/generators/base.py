@@ -9,7 +9,7 @@ import numpy as np
 from ..records import QAPair
 from ..scene import QAScene
 
-__all__ = ["QAGenerator", "Variant", "ordinal", "count_words", "fmt_m", "fmt_speed", "pick"]
+__all__ = ["QAGenerator", "Variant", "ordinal", "count_words", "ego_match", "fmt_m", "fmt_speed", "pick", "sentence"]
 
 Variant = Callable[[dict[str, Any], np.random.Generator], "QAPair | None"]
 
@@ -27,8 +27,11 @@ def count_words(n: int, noun: str, plural: str | None = None) -> str:
     return f"{word} {noun if n == 1 else (plural or noun + 's')}"
 
 
-def fmt_m(x: float) -> str:
-    """Distances as a person says them: one decimal under 10 m, whole metres under 100 m, else 5 m steps."""
+def fmt_m(x: float, decimals: int | None = None) -> str:
+    """Distances as a person says them: one decimal under 10 m, whole metres under 100 m, else 5 m steps
+    (``decimals`` forces a fixed number of decimals)."""
+    if decimals is not None:
+        return f"{x:.{decimals}f} m"
     if x < 10:
         return f"{x:.1f} m"
     if x < 100:
@@ -77,3 +80,17 @@ class QAGenerator:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(category={self.category!r}, kind={self.kind!r})"
+
+
+def ego_match(scene: QAScene):
+    """The ego lane at the scene's pose (memoised per scene), or None when the ego is in no lane."""
+    from ...maps.queries import ego_lane
+
+    return scene.memo("ego_lane", lambda: ego_lane(scene.road_map, scene.pose))
+
+
+def sentence(text: str) -> str:
+    """Capitalise the first letter and end with a full stop."""
+    text = text.strip()
+    text = text[:1].upper() + text[1:]
+    return text if text.endswith((".", "!", "?")) else text + "."
