@@ -1,0 +1,93 @@
+"""DynVLA decoder configuration: sizes, the FAST action tokenizer's parameters, validation.
+
+Defaults are tiny (CPU tests); :meth:`DynVLAConfig.original` gives the published sizes (an Emu3-8B-sized
+autoregressive decoder and a 2048-token FAST vocabulary).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from geovla_core import ConfigError
+
+
+@dataclass
+class DynVLAConfig:
+    """Everything needed to rebuild the decoder and its tokenizer (saved as JSON next to the weights)."""
+
+    num_poses: int = 8
+    interval_s: float = 0.5
+    history_len: int = 4
+    # autoregressive transformer decoder (cross-attends to the backbone's hidden states)
+    d_model: int = 128
+    num_layers: int = 2
+    num_heads: int = 4
+    ffn_dim: int = 512
+    dropout: float = 0.0
+    # FAST action tokenizer: per-step deltas / action_units -> DCT -> round(coef * dct_scale) -> BPE
+    vocab_size: int = 1024
+    dct_scale: float = 10.0
+    action_units: tuple[float, float, float] = (1.0, 1.0, 0.1)
+    max_coefficient: int = 320
+    tokenizer_corpus_size: int = 4000
+    seed: int = 0
+    # inputs scaling for the conditioning MLPs (metres, m/s)
+    history_scale: float = 10.0
+    state_scale: float = 10.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.action_units = tuple(float(u) for u in self.action_units)  # type: ignore[assignment]
+        self.validate()
+
+    def validate(self) -> None:
+        positive = ("num_poses", "history_len", "d_model", "num_layers", "num_heads", "ffn_dim", "vocab_size",
+                    "max_coefficient", "tokenizer_corpus_size")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+                raise ConfigError(f"dynvla config field '{name}' must be a positive integer, got {value!r}")
+        for name in ("interval_s", "dct_scale", "history_scale", "state_scale"):
+            if not float(getattr(self, name)) > 0:
+                raise ConfigError(f"dynvla config field '{name}' must be positive, got {getattr(self, name)!r}")
+        if self.d_model % self.num_heads:
+            raise ConfigError(f"dynvla config: d_model {self.d_model} is not divisible by num_heads {self.num_heads}")
+        if len(self.action_units) != 3 or min(self.action_units) <= 0:
+            raise ConfigError(f"dynvla config field 'action_units' must be 3 positive numbers, got {self.action_units!r}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ConfigError(f"dynvla config field 'dropout' must be in [0, 1), got {self.dropout!r}")
+        if self.vocab_size < 2 * self.max_coefficient + 1:
+            raise ConfigError(
+                f"dynvla config: vocab_size {self.vocab_size} is smaller than the base alphabet of "
+                f"2 * max_coefficient + 1 = {2 * self.max_coefficient + 1} quantised values"
+            )
+
+    @property
+    def num_coefficients(self) -> int:
+        """Symbols per trajectory before BPE: one per pose and dimension."""
+        return self.num_poses * 3
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["action_units"] = list(self.action_units)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None, where: str = "dynvla config") -> "DynVLAConfig":
+        data = dict(data or {})
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        try:
+            return cls(**data)
+        except TypeError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+
+    @classmethod
+    def original(cls, **overrides: Any) -> "DynVLAConfig":
+        """The published scale: an 8B-class decoder (Emu3: d 4096, 32 layers, 32 heads) and 2048 FAST tokens."""
+        sizes = dict(d_model=4096, num_layers=32, num_heads=32, ffn_dim=14336, vocab_size=2048)
+        return cls(**{**sizes, **overrides})

@@ -1,0 +1,68 @@
+"""The DynVLA planner: a backbone, the NAVSIM prompt and the FAST token decoder, with save/load."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+from geovla_core import ConfigError, VLAPlanner
+
+from . import hub
+from .configuration_dynvla import DynVLAConfig
+from .modeling_dynvla import DynVLADecoder
+from .processing_dynvla import FASTActionTokenizer
+
+NAME = "dynvla"
+TOKENIZER_FILE = "action_tokenizer.json"
+_RESERVED = ("pretrained", "backbone", "backbone_path", "backbone_config", "prompt_builder", "preset")
+
+
+class DynVLAPlanner(VLAPlanner):
+    """``VLAPlanner`` with a :class:`DynVLADecoder`; ``plan(PlanningInput) -> Trajectory`` unchanged."""
+
+    decoder: DynVLADecoder
+
+    def save_pretrained(self, directory: str | os.PathLike, save_backbone: bool = True) -> Path:
+        """Decoder weights (safetensors), config and action tokenizer (JSON), and the backbone if it can save."""
+        tok = self.decoder.tokenizer.tokenizer.to_str().encode()
+        return hub.save_planner(directory, NAME, self.decoder.config.to_dict(), self.decoder, self.backbone,
+                                save_backbone, {TOKENIZER_FILE: tok})
+
+    @classmethod
+    def from_pretrained(cls, directory: str | os.PathLike, backbone: Any = None) -> "DynVLAPlanner":
+        """Load a saved planner; ``backbone`` overrides (or supplies, if none was saved) the backbone."""
+        info, state, backbone_dir = hub.read_planner(directory, NAME)
+        config = DynVLAConfig.from_dict(info["decoder"], where=f"{Path(directory) / hub.PLANNER_FILE} field 'decoder'")
+        tokenizer = FASTActionTokenizer.load(Path(directory) / TOKENIZER_FILE, config)
+        if backbone is None:
+            if backbone_dir is None:
+                raise ConfigError(f"{directory}: the backbone was not saved with the planner; pass backbone=...")
+            backbone = hub.resolve_backbone(str(backbone_dir))
+        backbone = hub.resolve_backbone(backbone)
+        if int(backbone.hidden_size) != int(info["feature_dim"]):
+            raise ConfigError(f"{directory}: decoder expects backbone hidden size {info['feature_dim']}, "
+                              f"the backbone has {backbone.hidden_size}")
+        decoder = DynVLADecoder(config, backbone.hidden_size, tokenizer)
+        hub.load_state(decoder, state, str(Path(directory) / hub.WEIGHTS_FILE))
+        return cls(backbone, decoder)
+
+
+def build_planner(config: Mapping[str, Any] | None = None) -> DynVLAPlanner:
+    """The registered factory.
+
+    ``config``: ``pretrained`` (a saved planner dir) or ``backbone`` (object, registered family name, or saved
+    backbone dir) with optional ``backbone_path`` / ``backbone_config``; ``preset: original`` for the
+    published sizes; every other key is a :class:`DynVLAConfig` field (``d_model``, ``num_layers``, ...).
+    """
+    config = dict(config or {})
+    if config.get("pretrained"):
+        return DynVLAPlanner.from_pretrained(config["pretrained"], backbone=config.get("backbone"))
+    backbone = hub.resolve_backbone(config.get("backbone"), config.get("backbone_path"), config.get("backbone_config"))
+    fields = {k: v for k, v in config.items() if k not in _RESERVED}
+    preset = config.get("preset")
+    if preset not in (None, "tiny", "original"):
+        raise ConfigError(f"dynvla config field 'preset' must be 'tiny' or 'original', got {preset!r}")
+    decoder_config = DynVLAConfig.original(**fields) if preset == "original" else DynVLAConfig.from_dict(fields)
+    decoder = DynVLADecoder(decoder_config, backbone.hidden_size)
+    return DynVLAPlanner(backbone, decoder, config.get("prompt_builder"))
