@@ -28,7 +28,7 @@ _AGENT_TYPES = (
     ("motorcycle", r"motorcycl|motorbike"),
     ("truck", r"truck|lorry"),
     ("bus", r"\bbus\b"),
-    ("car", r"\bcar\b|vehicle"),
+    ("car", r"\bcar\b|(?<!ego )vehicle"),
 )
 
 FACTS: dict[str, FactSpec] = {}
@@ -102,7 +102,7 @@ for _spec in (
     FactSpec("pedestrian_count", "count", cue=r"pedestrian|people|person", nouns=r"pedestrians?|people|persons?"),
     FactSpec("cyclist_count", "count", cue=r"cyclist|bicycl|bike", nouns=r"cyclists?|bicycles?|bikes?"),
     FactSpec("lead_distance_m", "number", cue=r"ahead|lead|front|away|gap", unit="m", abs_tol=2.0, rel_tol=0.1),
-    FactSpec("lead_speed_mps", "number", cue=r"speed|travel|moving|driving|at", unit="m/s", abs_tol=1.0, rel_tol=0.1),
+    FactSpec("lead_speed_mps", "number", cue=r"speed|travel|moving|driving|stationary|\bat\b", unit="m/s", abs_tol=1.0, rel_tol=0.1),
     FactSpec("closing_count", "count", cue=r"clos|approach", nouns=r"agents?|vehicles?|road users?|objects?|participants?"),
     FactSpec("closing_distance_m", "number", cue=r"nearest|closest|away|distance", unit="m", abs_tol=2.0, rel_tol=0.1),
     FactSpec("closing_speed_mps", "number", cue=r"clos|approach|rate|speed", unit="m/s", abs_tol=1.0, rel_tol=0.15),
