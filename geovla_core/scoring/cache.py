@@ -1,0 +1,81 @@
+"""On-disk cache of the agent-independent work of each scene (the reference proposal), once per dataset.
+
+One ``.npz`` file per scene (written with ``allow_pickle=False``, read the same way: no code execution),
+named after the scene token and holding a fingerprint of the scene's content and of the scorer version, so a
+changed scene or scorer never reuses stale numbers. Files are written atomically (temp file + rename), so
+parallel workers can share one directory.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .scene import ScoringScene
+
+CACHE_VERSION = "pdms-v1.1-geovla-1"
+_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def scene_fingerprint(scene: ScoringScene) -> str:
+    """sha256 over everything in the scene that the reference proposal depends on."""
+    h = hashlib.sha256(CACHE_VERSION.encode())
+
+    def add(*parts) -> None:
+        for p in parts:
+            if isinstance(p, np.ndarray):
+                h.update(np.ascontiguousarray(p, dtype=np.float64).tobytes())
+            else:
+                h.update(repr(p).encode())
+            h.update(b"|")
+
+    e = scene.ego
+    add(scene.token, e.x, e.y, e.heading, e.vx, e.vy, e.ax, e.ay, e.time_us, e.tire_steering_angle,
+        e.tire_steering_rate, e.angular_velocity, e.angular_acceleration, scene.route_lane_ids, scene.centerline,
+        scene.speed_limit_mps)
+    for p in scene.polygons:
+        add(p.id, p.layer, p.exterior, len(p.interiors), *p.interiors)
+    for t in scene.tracks:
+        add(t.token, t.type, t.length, t.width, np.nan_to_num(t.states, nan=1e300))
+    add("ref", scene.reference_trajectory if scene.reference_trajectory is not None else "none")
+    return h.hexdigest()
+
+
+class ReferenceCache:
+    """``get``/``put`` dictionaries of numpy arrays per scene token; a directory per dataset."""
+
+    def __init__(self, directory: str | os.PathLike):
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+
+    def _path(self, token: str) -> Path:
+        digest = hashlib.sha1(token.encode()).hexdigest()[:10]
+        return self.directory / f"{_SAFE.sub('_', token)[:80]}-{digest}.npz"
+
+    def get(self, token: str, fingerprint: str) -> dict[str, np.ndarray] | None:
+        path = self._path(token)
+        if not path.exists():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if str(data["fingerprint"]) != fingerprint:
+                    return None
+                return {k: data[k] for k in data.files if k != "fingerprint"}
+        except (OSError, ValueError, KeyError):
+            return None  # unreadable or partial file: recompute (and overwrite)
+
+    def put(self, token: str, fingerprint: str, arrays: dict[str, np.ndarray]) -> None:
+        path = self._path(token)
+        fd, tmp = tempfile.mkstemp(dir=self.directory, suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, fingerprint=np.array(fingerprint), **arrays)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)

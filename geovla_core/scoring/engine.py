@@ -1,0 +1,145 @@
+"""Scoring proposals of one scene: simulate, compute every sub-metric, aggregate as ``PDMScorer`` does.
+
+:class:`PreparedScene` holds the agent-independent work for a scene (drivable map, observation trees,
+centreline, the reference proposal's metrics); :func:`evaluate_proposals` scores a batch of proposals,
+vectorised over proposals and time; :func:`aggregate` turns metrics into PDM scores, normalising progress
+by the best proposal in the batch (quirk 5).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from . import constants as C
+from .drivable import DrivableMap
+from .ego_box import ego_coords, polygons
+from .metrics import (
+    comfort_terms,
+    drivable_area_compliance,
+    driving_direction_compliance,
+    no_at_fault_collisions,
+    raw_progress,
+    time_to_collision,
+)
+from .observation import Observation
+from .scene import ScoringScene
+from .simulation import simulate
+from .trajectory import initial_state_array
+
+
+@dataclass
+class ProposalMetrics:
+    """Every per-proposal quantity NAVSIM computes, for ``B`` proposals."""
+
+    states: np.ndarray  # (B, 41, 11) simulated
+    nc: np.ndarray
+    dac: np.ndarray
+    ddc: np.ndarray
+    ttc: np.ndarray
+    comfort: np.ndarray
+    comfort_terms: np.ndarray  # (B, 6)
+    progress_raw: np.ndarray
+    collision_step: np.ndarray  # first at-fault collision step, inf if none
+    ttc_step: np.ndarray
+    ego_areas: np.ndarray  # (B, 41, 3)
+    contacts: list[list[dict]] = field(default_factory=list)
+
+    @property
+    def multiplier(self) -> np.ndarray:
+        return self.nc * self.dac
+
+    def take(self, idx: np.ndarray | list[int]) -> "ProposalMetrics":
+        idx = np.asarray(idx)
+        return ProposalMetrics(
+            self.states[idx], self.nc[idx], self.dac[idx], self.ddc[idx], self.ttc[idx], self.comfort[idx],
+            self.comfort_terms[idx], self.progress_raw[idx], self.collision_step[idx], self.ttc_step[idx],
+            self.ego_areas[idx], [self.contacts[i] for i in idx.tolist()],
+        )
+
+    @staticmethod
+    def concat(parts: list["ProposalMetrics"]) -> "ProposalMetrics":
+        cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+        return ProposalMetrics(
+            cat("states"), cat("nc"), cat("dac"), cat("ddc"), cat("ttc"), cat("comfort"), cat("comfort_terms"),
+            cat("progress_raw"), cat("collision_step"), cat("ttc_step"), cat("ego_areas"),
+            [c for p in parts for c in p.contacts],
+        )
+
+
+@dataclass
+class PreparedScene:
+    scene: ScoringScene
+    initial_state: np.ndarray
+    drivable: DrivableMap
+    observation: Observation
+    centerline: shapely.LineString
+    reference: ProposalMetrics | None = None  # the reference proposal (PDM-Closed stand-in), scored once
+
+    @classmethod
+    def build(cls, scene: ScoringScene) -> "PreparedScene":
+        init = initial_state_array(scene.ego)
+        e = scene.ego
+        center = (e.x + C.REAR_AXLE_TO_CENTER * np.cos(e.heading), e.y + C.REAR_AXLE_TO_CENTER * np.sin(e.heading))
+        return cls(
+            scene=scene,
+            initial_state=init,
+            drivable=DrivableMap.build(scene.polygons, center, scene.route_lane_ids),
+            observation=Observation.from_tracks(scene.tracks),
+            centerline=shapely.LineString(scene.centerline[:, :2]),
+        )
+
+
+def evaluate_proposals(prepared: PreparedScene, proposal_states: np.ndarray) -> ProposalMetrics:
+    """Simulate ``(B, 41, >=3)`` proposal states and compute all sub-metrics (EP still raw)."""
+    states = simulate(proposal_states, prepared.initial_state)
+    return metrics_of_states(prepared, states)
+
+
+def metrics_of_states(prepared: PreparedScene, states: np.ndarray) -> ProposalMetrics:
+    """All sub-metrics of already simulated ``(B, 41, 11)`` states."""
+    coords = ego_coords(states)
+    ego_polys = polygons(coords)
+    areas, _ = prepared.drivable.ego_areas(coords)
+    nc = no_at_fault_collisions(states, coords, ego_polys, areas, prepared.observation)
+    in_inter = prepared.drivable.in_intersection(states[..., :2])
+    ttc = time_to_collision(states, coords, areas, in_inter, prepared.observation)
+    terms = comfort_terms(states)
+    return ProposalMetrics(
+        states=states,
+        nc=nc.scores,
+        dac=drivable_area_compliance(areas),
+        ddc=driving_direction_compliance(coords, areas),
+        ttc=ttc.scores,
+        comfort=terms.all(axis=-1).astype(np.float64),
+        comfort_terms=terms,
+        progress_raw=raw_progress(coords, prepared.centerline),
+        collision_step=nc.first_at_fault_step,
+        ttc_step=ttc.first_step,
+        ego_areas=areas,
+        contacts=nc.contacts,
+    )
+
+
+@dataclass
+class Aggregate:
+    ep: np.ndarray
+    weighted: np.ndarray  # (B,) weighted average of EP, TTC, C, DDC
+    score: np.ndarray  # (B,) PDMS
+
+
+def aggregate(m: ProposalMetrics) -> Aggregate:
+    """``PDMScorer._aggregate_scores`` over the proposals of ``m`` (scored together)."""
+    multi = m.nc * m.dac
+    progress = m.progress_raw * multi
+    best = np.max(progress)
+    if best > C.PROGRESS_DISTANCE_THRESHOLD:
+        ep = progress / best
+    else:
+        ep = np.ones(len(progress))
+        ep[multi == 0.0] = 0.0
+    weights = np.array([C.PROGRESS_WEIGHT, C.TTC_WEIGHT, C.COMFORT_WEIGHT, C.DRIVING_DIRECTION_WEIGHT])
+    weighted = (np.stack([ep, m.ttc, m.comfort, m.ddc]) * weights[:, None]).sum(axis=0) / weights.sum()
+    return Aggregate(ep=ep, weighted=weighted, score=multi * weighted)

@@ -1,0 +1,32 @@
+"""nuplan's "is the agent ahead / behind" tests, computed exactly as nuplan does (quirk 1).
+
+``get_agent_relative_angle`` takes ``arccos`` of a dot product WITHOUT clipping: an object exactly ahead
+or behind can give a dot product of 1 + 1 ulp, hence NaN, and NaN is neither ahead nor behind. The
+float operations below are nuplan's (normalise the offset with ``np.linalg.norm``, then ``np.dot``), so the
+NaN cases of the reference fixtures reproduce.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..constants import AHEAD_ANGLE_DEG, BEHIND_ANGLE_DEG
+
+_AHEAD = np.deg2rad(AHEAD_ANGLE_DEG)
+_BEHIND = np.deg2rad(BEHIND_ANGLE_DEG)
+
+
+def relative_angle(ego_x: float, ego_y: float, ego_heading: float, x: float, y: float) -> float:
+    agent_vector = np.array([x - ego_x, y - ego_y])
+    ego_vector = np.array([np.cos(ego_heading), np.sin(ego_heading)])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dot = np.dot(ego_vector, agent_vector / np.linalg.norm(agent_vector))
+        return float(np.arccos(dot))
+
+
+def is_ahead(angle: float) -> bool:
+    return bool(angle < _AHEAD)
+
+
+def is_behind(angle: float) -> bool:
+    return bool(angle > _BEHIND)

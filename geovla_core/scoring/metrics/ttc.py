@@ -1,0 +1,76 @@
+"""TTC, time to collision within bound (0 / 1), as ``PDMScorer._calculate_ttc`` (quirk 6).
+
+At every step the ego box (not rotated) is shifted along its heading by ``speed * dt`` for dt in
+{0, 0.3, 0.6, 0.9} s and tested against the objects of frame ``step + dt / 0.1``. A hit is a violation if
+the object is ahead (< 30 deg), or if the ego is in multiple lanes, off the drivable area or with its rear
+axle inside an intersection and the object is not behind (<= 150 deg); otherwise that object is ignored
+from then on. Steps with ego speed < 5e-3 m/s are skipped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from ..constants import DT, TTC_FUTURE_STEPS, TTC_STOPPED_SPEED_THRESHOLD
+from ..drivable import MULTIPLE_LANES, NON_DRIVABLE_AREA
+from ..ego_box import CENTER, EGO_RADIUS, closed_rings
+from ..observation import Observation
+from .relation import is_ahead, is_behind, relative_angle
+
+
+@dataclass
+class TTCResult:
+    scores: np.ndarray  # (B,)
+    first_step: np.ndarray  # (B,) float, inf when none
+
+
+def projected_polygons(states: np.ndarray, coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(B, T, 4)`` ego polygons shifted by speed * {0, 0.3, 0.6, 0.9} s along the heading, and their
+    ``(B, T, 4, 2)`` centres."""
+    rings = closed_rings(coords)  # (B, T, 5, 2)
+    speeds = np.hypot(states[..., 3], states[..., 4])
+    dxy = np.stack([np.cos(states[..., 2]) * speeds, np.sin(states[..., 2]) * speeds], axis=-1)
+    shifted = np.repeat(rings[:, :, None], len(TTC_FUTURE_STEPS), axis=2)
+    centers = np.repeat(coords[:, :, None, CENTER], len(TTC_FUTURE_STEPS), axis=2)
+    for k, step in enumerate(TTC_FUTURE_STEPS):
+        shifted[:, :, k] = shifted[:, :, k] + dxy[:, :, None] * (float(step) * DT)
+        centers[:, :, k] = centers[:, :, k] + dxy * (float(step) * DT)
+    return shapely.polygons(shifted), centers
+
+
+def time_to_collision(states: np.ndarray, coords: np.ndarray, areas: np.ndarray, in_intersection: np.ndarray,
+                      obs: Observation) -> TTCResult:
+    b, t = states.shape[:2]
+    n_future = len(TTC_FUTURE_STEPS)
+    scores = np.ones(b)
+    first = np.full(b, np.inf)
+    speeds = np.hypot(states[..., 3], states[..., 4])
+    polys, centers = projected_polygons(states, coords)
+    flat_p = np.repeat(np.arange(b), t * n_future)
+    flat_t = np.tile(np.repeat(np.arange(t), n_future), b)
+    flat_k = np.tile(np.arange(n_future), b * t)
+    frames = flat_t + np.asarray(TTC_FUTURE_STEPS)[flat_k]
+    inp, ent = obs.query_same_frame(polys.ravel(), centers.reshape(-1, 2), EGO_RADIUS, frames)
+    if len(inp) == 0:
+        return TTCResult(scores, first)
+    order = np.lexsort((ent, flat_p[inp], flat_k[inp], flat_t[inp]))  # step, projection, proposal
+    ignored: list[set[int]] = [set() for _ in range(b)]
+    for i in order:
+        p, step, e = int(flat_p[inp[i]]), int(flat_t[inp[i]]), int(ent[i])
+        track = int(obs.entry_track[e])
+        if track in ignored[p] or speeds[p, step] < TTC_STOPPED_SPEED_THRESHOLD:
+            continue
+        x, y, h = states[p, step, :3]
+        cx, cy = obs.entry_centroids[e]
+        angle = relative_angle(x, y, h, cx, cy)
+        risky_area = bool(areas[p, step, MULTIPLE_LANES] or areas[p, step, NON_DRIVABLE_AREA]
+                          or in_intersection[p, step])
+        if is_ahead(angle) or (risky_area and not is_behind(angle)):
+            scores[p] = 0.0
+            first[p] = min(first[p], step)
+        else:
+            ignored[p].add(track)
+    return TTCResult(scores, first)

@@ -1,0 +1,91 @@
+"""Logged objects over the 51 observation frames, in one STRtree for all frames.
+
+Mirrors ``PDMObservation.update_detections_tracks``: each frame holds the objects observed then; an
+object's type, velocity and heading are those of its FIRST appearance (quirk 2), its position is the
+current frame's polygon (whose shapely centroid NAVSIM uses).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from .ego_box import box_coords, polygons
+from .constants import NUM_OBSERVATION_FRAMES
+from .scene import Track
+
+
+@dataclass
+class Observation:
+    tokens: list[str]  # per track
+    is_agent: np.ndarray  # (n_tracks,) bool: vehicle / pedestrian / bicycle
+    first_speed: np.ndarray  # (n_tracks,) speed at first appearance (0 for static types)
+    first_heading: np.ndarray  # (n_tracks,) heading at first appearance
+    entry_track: np.ndarray  # (n_entries,) track index of each (frame, track) polygon
+    entry_frame: np.ndarray  # (n_entries,) frame index
+    entry_polygons: np.ndarray  # (n_entries,) shapely polygons
+    entry_centroids: np.ndarray  # (n_entries, 2)
+    entry_radius: np.ndarray  # (n_entries,) half diagonal of each box
+    frame_entries: np.ndarray  # (n_tracks, n_frames) entry index, -1 where absent
+
+    @classmethod
+    def from_tracks(cls, tracks: tuple[Track, ...] | list[Track]) -> "Observation":
+        tokens, is_agent, speed, heading0 = [], [], [], []
+        e_track, e_frame, centers, headings, hl, hw = [], [], [], [], [], []
+        for i, t in enumerate(tracks):
+            present = np.flatnonzero(np.isfinite(t.states).all(axis=1))
+            first = t.states[present[0]]
+            tokens.append(t.token)
+            is_agent.append(t.is_agent)
+            heading0.append(float(first[2]))
+            # the metric cache stores non-agent types as static objects: zero velocity
+            speed.append(float(np.hypot(first[3], first[4])) if t.is_agent else 0.0)
+            e_track.append(np.full(len(present), i))
+            e_frame.append(present)
+            centers.append(t.states[present, :2])
+            headings.append(t.states[present, 2])
+            hl.append(np.full(len(present), t.length / 2.0))
+            hw.append(np.full(len(present), t.width / 2.0))
+        if tokens:
+            coords = box_coords(np.concatenate(centers), np.concatenate(headings), np.concatenate(hl),
+                                np.concatenate(hw))
+            polys = polygons(coords)
+            cents = shapely.get_coordinates(shapely.centroid(polys))
+            et, ef = np.concatenate(e_track), np.concatenate(e_frame)
+        else:
+            polys, cents = np.empty(0, dtype=object), np.empty((0, 2))
+            et, ef = np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+        radius = np.hypot(np.concatenate(hl), np.concatenate(hw)) if tokens else np.empty(0)
+        frame_entries = np.full((len(tokens), NUM_OBSERVATION_FRAMES), -1, dtype=np.int64)
+        frame_entries[et, ef] = np.arange(len(et))
+        return cls(tokens, np.array(is_agent, dtype=bool), np.array(speed), np.array(heading0), et, ef, polys, cents, radius,
+                   frame_entries)
+
+    def query_same_frame(self, geoms: np.ndarray, centers: np.ndarray, radius: float,
+                         frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pairs ``(input index, entry index)`` where ``geoms[i]`` (a box of centre ``centers[i]`` and
+        half diagonal ``radius``) intersects an object polygon observed in frame ``frames[i]``.
+
+        A bounding-circle test in numpy picks the candidates; the exact test is GEOS ``intersects`` with
+        the ego polygon prepared, the predicate NAVSIM's ``STRtree.query(..., predicate="intersects")``
+        evaluates.
+        """
+        empty = np.empty(0, dtype=np.int64)
+        if len(self.entry_polygons) == 0 or len(geoms) == 0:
+            return empty, empty
+        ent = self.frame_entries[:, frames]  # (n_tracks, n_inputs)
+        present = ent >= 0
+        safe = np.where(present, ent, 0)
+        d = np.hypot(self.entry_centroids[safe, 0] - centers[None, :, 0], self.entry_centroids[safe, 1] - centers[None, :, 1])
+        near = present & (d <= self.entry_radius[safe] + radius + 1e-6)
+        track_i, inp = np.nonzero(near)
+        if len(inp) == 0:
+            return empty, empty
+        ent = ent[track_i, inp]
+        cand = geoms[inp]
+        shapely.prepare(cand)
+        hit = shapely.intersects(cand, self.entry_polygons[ent])
+        order = np.lexsort((ent[hit], inp[hit]))
+        return inp[hit][order], ent[hit][order]

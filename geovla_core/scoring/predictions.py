@@ -1,0 +1,112 @@
+"""Predictions keyed by scene token: the file formats and the conversion to :class:`Trajectory`.
+
+Two file formats (see ``docs/predictions-format.md``):
+
+* JSON: ``{"format": "geovla-predictions/1", "predictions": {"<token>": {"poses": [[x, y, heading], ...],
+  "interval_length": 0.5}, ...}}`` (a bare ``{"<token>": {...}}`` mapping is accepted too);
+* JSONL: one object a line, ``{"token": "<token>", "poses": [[x, y, heading], ...], "interval_length": 0.5}``.
+
+Poses are in the rear-axle frame of the scene's current ego pose (x forward, y left, heading
+counter-clockwise, metres and radians); the first pose is at ``interval_length`` seconds, the current pose is
+not repeated (NAVSIM: 8 poses at 0.5 s). The file is checked when read (structure, duplicate tokens, with the
+line number); each trajectory's values are checked when its scene is scored, so one bad prediction makes one
+counted invalid scene with the reason rather than aborting the run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..errors import TrajectoryError
+from ..types import Trajectory
+from .constants import HORIZON_S
+from .errors import PredictionError
+
+PREDICTIONS_FORMAT = "geovla-predictions/1"
+
+
+def as_trajectory(value: Any, where: str = "prediction") -> Trajectory:
+    """A :class:`Trajectory` from a Trajectory, a ``{"poses", "interval_length"}`` mapping or an ``(n, 3)``
+    array (0.5 s apart); checks what NAVSIM needs: finite poses, a positive interval, a 4 s horizon."""
+    try:
+        if isinstance(value, Trajectory):
+            traj = value
+        elif isinstance(value, Mapping):
+            traj = Trajectory.from_dict(value, where=where)
+        else:
+            traj = Trajectory(poses=np.asarray(value, dtype=np.float64))
+    except TrajectoryError as exc:
+        raise PredictionError(str(exc) if str(exc).startswith(where) else f"{where}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise PredictionError(f"{where}: not a trajectory ({exc})") from None
+    if np.any(traj.anchor != 0.0):
+        raise PredictionError(f"{where}: poses must be in the current ego frame (anchor {traj.anchor.tolist()} != 0)")
+    if traj.horizon_s < HORIZON_S - 1e-6:
+        raise PredictionError(
+            f"{where}: horizon {traj.horizon_s:g} s ({traj.num_poses} poses x {traj.interval_s:g} s) is shorter "
+            f"than the {HORIZON_S:g} s NAVSIM scores")
+    return traj
+
+
+def _entry(obj: Any, where: str) -> dict:
+    if not isinstance(obj, Mapping) or "poses" not in obj:
+        raise PredictionError(f"{where}: expected an object with 'poses' (and optional 'interval_length')")
+    interval = obj.get("interval_length", obj.get("interval_s", 0.5))
+    if isinstance(interval, bool) or not isinstance(interval, (int, float)) or not math.isfinite(interval):
+        raise PredictionError(f"{where}.interval_length: expected a finite number, got {interval!r}")
+    return {"poses": obj["poses"], "interval_length": float(interval)}
+
+
+def load_predictions(path: str | Path) -> dict[str, dict]:
+    """Read a predictions file (.json or .jsonl) into ``{token: {"poses", "interval_length"}}``."""
+    path = Path(path)
+    if not path.is_file():
+        raise PredictionError(f"{path}: predictions file not found")
+    text = path.read_text(encoding="utf-8")
+    out: dict[str, dict] = {}
+    if path.suffix == ".jsonl":
+        for n, line in enumerate(text.splitlines(), 1):
+            if not line.strip():
+                continue
+            where = f"{path}:{n}"
+            try:
+                obj = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise PredictionError(f"{where}: invalid JSON ({exc.msg})") from None
+            token = obj.get("token") if isinstance(obj, Mapping) else None
+            if not isinstance(token, str) or not token:
+                raise PredictionError(f"{where}: expected a 'token' string")
+            if token in out:
+                raise PredictionError(f"{where}: duplicate prediction for scene token {token!r}")
+            out[token] = _entry(obj, f"{where} ({token})")
+        return out
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PredictionError(f"{path}: invalid JSON at line {exc.lineno} ({exc.msg})") from None
+    if isinstance(obj, Mapping) and "predictions" in obj:
+        fmt = obj.get("format", PREDICTIONS_FORMAT)
+        if fmt != PREDICTIONS_FORMAT:
+            raise PredictionError(f"{path}: unsupported predictions format {fmt!r} (expected {PREDICTIONS_FORMAT!r})")
+        obj = obj["predictions"]
+    if not isinstance(obj, Mapping):
+        raise PredictionError(f"{path}: expected an object mapping scene tokens to trajectories")
+    for token, entry in obj.items():
+        out[token] = _entry(entry, f"{path} ({token})")
+    return out
+
+
+def dump_predictions(predictions: Mapping[str, Trajectory], path: str | Path) -> None:
+    """Write ``{token: Trajectory}`` as a predictions file (.json or .jsonl by suffix)."""
+    path = Path(path)
+    rows = {t: {"poses": np.asarray(tr.poses).tolist(), "interval_length": tr.interval_s}
+            for t, tr in predictions.items()}
+    if path.suffix == ".jsonl":
+        path.write_text("".join(json.dumps({"token": t, **r}) + "\n" for t, r in rows.items()), encoding="utf-8")
+    else:
+        path.write_text(json.dumps({"format": PREDICTIONS_FORMAT, "predictions": rows}), encoding="utf-8")

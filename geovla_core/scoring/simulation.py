@@ -1,0 +1,201 @@
+"""Batch re-simulation of proposals: NAVSIM's LQR tracker driving a kinematic bicycle model.
+
+A re-implementation of ``PDMSimulator`` (``BatchLQRTracker`` + ``BatchKinematicBicycleModel``) with the
+parameters in :mod:`.constants`, vectorised over proposals. The tracker only reads x, y, heading of the
+proposal states (quirk 8: velocities and curvatures come from a regularised least-squares fit of the poses);
+the initial ego state (including steering angle and accelerations) seeds the simulation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import constants as C
+from .trajectory import AX, AY, HEADING, STEER, STEER_RATE, VX, VY, X, Y, ANG_ACC, ANG_VEL, principal_value
+
+
+def normalize_angle(a: np.ndarray) -> np.ndarray:
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def _bmm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Batched matmul with the same einsum NAVSIM uses (same summation order)."""
+    return np.einsum("bij, bjk -> bik", a, b)
+
+
+def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndarray:
+    cumsum = np.cumsum(derivatives * dt, axis=-1)
+    return initial[..., None] + np.pad(cumsum, [(0, 0), (1, 0)], mode="constant")
+
+
+def _fit_velocity(xy_disp: np.ndarray, headings: np.ndarray, dt: float, jerk_penalty: float):
+    b, m = headings.shape
+    y = xy_disp.reshape(b, -1)
+    col = np.zeros(y.shape)
+    col[:, 0::2] = np.cos(headings)
+    col[:, 1::2] = np.sin(headings)
+    a = np.repeat(col[..., None] * dt**2, m, axis=2)
+    a[..., 0] = col * dt
+    mask = np.repeat(np.triu(np.ones((m, m), dtype=bool), k=1), 2, axis=0)
+    a[:, mask] = 0.0
+    # nuplan's "banded difference matrix": the second assignment OVERWRITES the first, so all but the
+    # last +1 are lost and the "jerk" penalty mostly penalises accelerations. Reproduced on purpose.
+    band = np.zeros((m - 2, m - 1))
+    eye = np.eye(m - 2)
+    band[:, 1:] = eye
+    band[:, :-1] = -eye
+    r = np.repeat(np.block([np.zeros((m - 2, 1)), band])[None], b, axis=0)
+    at, rt = a.transpose(0, 2, 1), r.transpose(0, 2, 1)
+    sol = _bmm(np.linalg.pinv(_bmm(at, a) + jerk_penalty * _bmm(rt, r)), at)
+    x = np.einsum("bij, bj -> bi", sol, y)
+    return x[:, 0], x[:, 1:]
+
+
+def _fit_curvature(heading_disp: np.ndarray, velocity: np.ndarray, dt: float, penalty: float):
+    b, dim = heading_disp.shape
+    a = np.repeat(np.tri(dim)[None], b, axis=0)
+    a[:, :, 0] = velocity * dt
+    v2 = velocity * dt**2
+    a[:, 1:, 1:] *= v2[:, None, 1:].transpose(0, 2, 1)
+    q = penalty * np.eye(dim)
+    q[0, 0] = C.INITIAL_CURVATURE_PENALTY
+    at = a.transpose(0, 2, 1)
+    x = np.einsum("bij,bj->bi", _bmm(np.linalg.pinv(_bmm(at, a) + q), at), heading_disp)
+    return x[:, 0], x[:, 1:]
+
+
+def velocity_curvature_profiles(poses: np.ndarray, dt: float = C.DT) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares velocity (B, N-1) and curvature (B, N-1) profiles of ``(B, N, 3)`` poses."""
+    diff = np.diff(poses, axis=1)
+    xy_disp, heading_disp = diff[..., :2], normalize_angle(diff[..., 2])
+    v0, accel = _fit_velocity(xy_disp, poses[:, :-1, 2], dt, C.JERK_PENALTY)
+    velocity = _profile(v0, accel, dt)
+    k0, kdot = _fit_curvature(heading_disp, velocity, dt, C.CURVATURE_RATE_PENALTY)
+    return velocity, _profile(k0, kdot, dt)
+
+
+class _Tracker:
+    """``BatchLQRTracker`` with the 3x3 lateral algebra written out per component.
+
+    The lateral step matrices are unit upper triangular, so the products NAVSIM forms with ``einsum`` reduce
+    to a few multiply-adds; the terms are summed in einsum's order (zero terms dropped, which is exact), so
+    results agree with NAVSIM's to rounding level while avoiding ~2,000 small einsum calls per scene.
+    """
+
+    def __init__(self, proposals: np.ndarray, dt: float = C.DT):
+        self.poses = proposals[..., :3]
+        self.dt = dt
+        self.n = C.TRACKING_HORIZON
+        self.velocity, self.curvature = velocity_curvature_profiles(self.poses, dt)
+        b, num = self.velocity.shape
+        # reference velocity and curvature window for every tracking index, precomputed
+        self.v_ref = np.empty((num, b))
+        self.curv = np.empty((num, b, self.n))
+        for index in range(num):
+            ref_idx = min(index + self.n, num - 1)
+            self.v_ref[index] = self.velocity[:, ref_idx]
+            length = ref_idx - index
+            self.curv[index, :, :length] = self.curvature[:, index:ref_idx]
+            self.curv[index, :, length:] = self.curvature[:, ref_idx, None]
+
+    def commands(self, index: int, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        dt, n = self.dt, self.n
+        ref = self.poses[:, index]
+        dx, dy = states[:, X] - ref[:, 0], states[:, Y] - ref[:, 1]
+        lat_err = -dx * np.sin(ref[:, 2]) + dy * np.cos(ref[:, 2])
+        head_err = normalize_angle(states[:, HEADING] - ref[:, 2])
+        v0 = states[:, VX]
+        v_ref = self.v_ref[index]
+        curv = self.curv[index]
+
+        b = len(v0)
+        accel = np.zeros(b)
+        steer_rate = np.zeros(b)
+        stop = (v_ref <= C.STOPPING_VELOCITY) & (v0 <= C.STOPPING_VELOCITY)
+        accel[stop] = -C.STOPPING_PROPORTIONAL_GAIN * (v0[stop] - v_ref[stop])
+        go = ~stop
+        if go.any():
+            bb = n * dt
+            err = v0[go] + 0.0 - v_ref[go]
+            accel[go] = (-1 / (bb * C.Q_LONGITUDINAL * bb + C.R_LONGITUDINAL)) * bb * C.Q_LONGITUDINAL * err
+            vel = v0[go, None] + np.concatenate(
+                [np.zeros((int(go.sum()), 1)), np.cumsum(np.repeat(accel[go, None] * dt, n - 1, axis=-1), axis=-1)],
+                axis=-1)
+            steer_rate[go] = self._lateral(lat_err[go], head_err[go], states[go, STEER], vel, curv[go])
+        return accel, steer_rate
+
+    def _lateral(self, e_lat: np.ndarray, e_head: np.ndarray, steer: np.ndarray, velocity: np.ndarray,
+                 curvature: np.ndarray) -> np.ndarray:
+        dt = self.dt
+        vd = velocity * dt  # A[0, 1] of each step matrix
+        w = velocity * dt / C.EGO_WHEEL_BASE  # A[1, 2]
+        c = -velocity * curvature * dt  # affine heading term
+        # Unrolled recursion A <- S_k A, B <- S_k B + [0, 0, dt], g <- S_k g + [0, c_k, 0] over the horizon;
+        # cumulative sums are sequential (like the loop), unlike np.sum's pairwise reduction.
+        def seq(x: np.ndarray) -> np.ndarray:  # running sums, starting at 0 before the first step
+            out = np.zeros_like(x)
+            out[:, 1:] = np.cumsum(x[:, :-1], axis=-1)
+            return out
+
+        a12_prev = seq(w)
+        b2_prev = seq(np.full_like(w, dt))
+        b1_prev = seq(w * b2_prev)
+        g1_prev = seq(c)
+        a01 = np.cumsum(vd, axis=-1)[:, -1]
+        a12 = np.cumsum(w, axis=-1)[:, -1]
+        a02 = np.cumsum(vd * a12_prev, axis=-1)[:, -1]
+        b0 = np.cumsum(vd * b1_prev, axis=-1)[:, -1]
+        b1 = np.cumsum(w * b2_prev, axis=-1)[:, -1]
+        g0 = np.cumsum(vd * g1_prev, axis=-1)[:, -1]
+        g1 = np.cumsum(c, axis=-1)[:, -1]
+        q0, q1, _ = C.Q_LATERAL  # q2 = 0 drops the steering-angle error term exactly
+        e0 = e_lat + a01 * e_head + a02 * steer + g0
+        e1 = e_head + a12 * steer + g1
+        e1 = np.arctan2(np.sin(e1), np.cos(e1))
+        btq0, btq1 = b0 * q0, b1 * q1
+        inv = -1 / ((btq0 * b0 + btq1 * b1) + C.R_LATERAL)
+        return inv * (btq0 * e0 + btq1 * e1)
+
+
+def _propagate(states: np.ndarray, accel_cmd: np.ndarray, steer_rate_cmd: np.ndarray, dt: float) -> np.ndarray:
+    """One Euler step of ``BatchKinematicBicycleModel.propagate_state`` (first-order command delays)."""
+    accel, steer = states[:, AX], states[:, STEER]
+    ideal_steer = dt * steer_rate_cmd + steer
+    new_accel = dt / (dt + C.ACCEL_TIME_CONSTANT) * (accel_cmd - accel) + accel
+    new_steer = dt / (dt + C.STEERING_ANGLE_TIME_CONSTANT) * (ideal_steer - steer) + steer
+    new_steer_rate = (new_steer - steer) / dt
+
+    v = states[:, VX]
+    h = states[:, HEADING]
+    out = states.copy()
+    out[:, X] = states[:, X] + v * np.cos(h) * dt
+    out[:, Y] = states[:, Y] + v * np.sin(h) * dt
+    out[:, HEADING] = principal_value(h + v * np.tan(steer) / C.EGO_WHEEL_BASE * dt)
+    out[:, VX] = v + new_accel * dt
+    out[:, VY] = 0.0
+    out[:, STEER] = np.clip(steer + new_steer_rate * dt, -C.MAX_STEERING_ANGLE, C.MAX_STEERING_ANGLE)
+    out[:, ANG_VEL] = out[:, VX] * np.tan(out[:, STEER]) / C.EGO_WHEEL_BASE
+    out[:, AX] = new_accel
+    out[:, AY] = 0.0
+    out[:, ANG_ACC] = (out[:, ANG_VEL] - states[:, ANG_VEL]) / dt
+    out[:, STEER_RATE] = new_steer_rate
+    return out
+
+
+def simulate(proposals: np.ndarray, initial_state: np.ndarray, dt: float = C.DT) -> np.ndarray:
+    """Re-simulate ``(B, T, >=3)`` proposal states from the initial ego state(s); returns ``(B, T, 11)``.
+
+    ``initial_state`` is one ``(11,)`` state for all proposals or ``(B, 11)``, one per proposal, so
+    proposals of many scenes can be simulated in one batch (the per-step cost is mostly fixed overhead).
+    """
+    proposals = np.asarray(proposals, dtype=np.float64)
+    if proposals.ndim != 3 or proposals.shape[2] < 3:
+        raise ValueError(f"proposals must be (B, T, >=3), got {proposals.shape}")
+    b, t = proposals.shape[:2]
+    tracker = _Tracker(proposals, dt)
+    out = np.zeros((b, t, 11))
+    out[:, 0] = initial_state
+    for i in range(1, t):
+        accel, steer_rate = tracker.commands(i - 1, out[:, i - 1])
+        out[:, i] = _propagate(out[:, i - 1], accel, steer_rate, dt)
+    return out
