@@ -17,6 +17,7 @@ from ..version import API_VERSION, __version__
 
 COMMANDS: tuple[str, ...] = (
     "plugins",
+    "map",
 )
 
 

@@ -76,56 +76,87 @@ def _heading(points: np.ndarray, at_end: bool) -> float:
     return float(np.arctan2(d[1], d[0]))
 
 
+class _UnionFind:
+    def __init__(self) -> None:
+        self.parent: dict[str, str] = {}
+
+    def add(self, a: str) -> None:
+        self.parent.setdefault(a, a)
+
+    def find(self, a: str) -> str:
+        while self.parent[a] != a:
+            self.parent[a] = self.parent[self.parent[a]]
+            a = self.parent[a]
+        return a
+
+    def union(self, a: str, b: str) -> None:
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.parent[max(ra, rb)] = min(ra, rb)
+
+
+def _close(a: tuple[np.ndarray, float], b: tuple[np.ndarray, float]) -> bool:
+    return abs(float(wrap_angle(a[1] - b[1]))) < ARM_ANGLE and float(np.linalg.norm(a[0] - b[0])) < ARM_DISTANCE
+
+
 def count_arms(rmap: "RoadMap", junction_id: str) -> int:
-    """Number of roads meeting at the junction (see the module docstring for the grouping)."""
+    """Number of roads meeting at the junction (see the module docstring for the grouping).
+
+    Entering lanes (and CommonRoad incoming groups) define arms first. Each leaving lane is then
+    followed along its straightest successors (up to 6 lanes, since some maps split the crossing into
+    several lanes) until one lies on the road of a known arm; a leaving lane that never does is
+    grouped by direction and distance, and forms a new (exit-only) arm if it matches nothing.
+    """
     cache = _junctions(rmap)
     if junction_id in cache["arms"]:
         return cache["arms"][junction_id]
+    from geovla_core.maps.routing import straightest_successor
+
     members = set(cache["members"].get(junction_id, []))
-    ends: dict[str, tuple[np.ndarray, float]] = {}  # boundary lane -> (point at junction, outward direction)
-    for m in members:
-        lane = rmap.lanes[m]
-        for p in lane.predecessors:
-            if p not in members:
-                c = rmap.lanes[p].centerline
-                ends.setdefault(p, (c[-1], _heading(c, True) + np.pi))
-        for q in lane.successors:
-            if q not in members:
-                c = rmap.lanes[q].centerline
-                ends.setdefault(q, (c[0], _heading(c, False)))
     inter = rmap.intersections.get(junction_id)
-    for arm in (inter.incoming if inter is not None else ()):
-        for p in arm:
-            c = rmap.lanes[p].centerline
-            ends.setdefault(p, (c[-1], _heading(c, True) + np.pi))
-    ids = sorted(ends)
-    parent = {i: i for i in ids}
-
-    def find(a: str) -> str:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    def union(a: str, b: str) -> None:
-        ra, rb = find(a), find(b)
-        if ra != rb:
-            parent[max(ra, rb)] = min(ra, rb)
-
-    for arm in (inter.incoming if inter is not None else ()):
+    incoming = inter.incoming if inter is not None else ()
+    geo: dict[str, tuple[np.ndarray, float]] = {}  # lane -> (point at the junction, outward direction)
+    for lid in sorted({p for m in members for p in rmap.lanes[m].predecessors if p not in members}
+                      | {p for arm in incoming for p in arm}):
+        c = rmap.lanes[lid].centerline
+        geo[lid] = (c[-1], _heading(c, True) + np.pi)
+    uf = _UnionFind()
+    for lid in geo:
+        uf.add(lid)
+    for arm in incoming:
         for p in arm[1:]:
-            union(arm[0], p)
+            uf.union(arm[0], p)
+    ids = sorted(geo)
     for i, a in enumerate(ids):
-        pa, ha = ends[a]
         ra = rmap.lanes[a].road_id
         for b in ids[i + 1:]:
-            pb, hb = ends[b]
-            rb = rmap.lanes[b].road_id
-            if ra is not None and ra == rb:
-                union(a, b)
-            elif abs(float(wrap_angle(ha - hb))) < ARM_ANGLE and float(np.linalg.norm(pa - pb)) < ARM_DISTANCE:
-                union(a, b)
-    n = len({find(i) for i in ids})
+            if (ra is not None and ra == rmap.lanes[b].road_id) or _close(geo[a], geo[b]):
+                uf.union(a, b)
+    arm_roads: dict[str, set[str]] = {}
+    for lid in ids:
+        rid = rmap.lanes[lid].road_id
+        if rid is not None:
+            arm_roads.setdefault(uf.find(lid), set()).add(rid)
+    known_roads = set().union(*arm_roads.values()) if arm_roads else set()
+    for q in sorted({x for m in members for x in rmap.lanes[m].successors if x not in members}):
+        walk, cur = [q], q
+        while len(walk) < 6:
+            nxt = straightest_successor(rmap, cur)
+            if nxt is None or nxt in walk or nxt in members:
+                break
+            walk.append(nxt)
+            cur = nxt
+        if any(rmap.lanes[w].road_id in known_roads for w in walk if rmap.lanes[w].road_id is not None):
+            continue
+        c = rmap.lanes[q].centerline
+        here = (c[0], _heading(c, False))
+        key = f"exit:{q}"
+        uf.add(key)
+        geo[key] = here
+        for other in list(geo):
+            if other != key and _close(here, geo[other]):
+                uf.union(key, other)
+    n = len({uf.find(i) for i in geo})
     cache["arms"][junction_id] = n
     return n
 

@@ -6,6 +6,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import shapely
 from lxml import etree
 from shapely.errors import GEOSException
 
@@ -195,6 +196,8 @@ def read_roadmap(path: str | Path) -> RoadMap:
     if not lanes:
         raise MapError(f"{path}: CommonRoad file has no <lanelet> elements")
     inters = _intersections(root, path, lanes)
+    for inter in inters:
+        _extend_members(inter, lanes)
     crosswalk_ids = {c for i in inters for c in i.attributes["crossings"]}
     crosswalk_ids |= {lid for lid, lane in lanes.items() if "crosswalk" in {t.lower() for t in lane.attributes["lanelet_types"]}}
     for lid in crosswalk_ids:
@@ -217,6 +220,32 @@ def read_roadmap(path: str | Path) -> RoadMap:
         )
     except (GEOSException, ValueError) as exc:
         raise MapError(f"{path}: invalid geometry: {exc}") from None
+
+
+INSIDE_SHARE = 0.6
+
+
+def _extend_members(inter: Intersection, lanes: dict[str, Lane]) -> None:
+    """Add the lanelets that lie inside the junction but are not listed in it.
+
+    CommonRoad lists only the first lanelet after each incoming (successorsLeft/Straight/Right);
+    maps like USA_Peach split the crossing into several lanelets, so the later ones would look like
+    ordinary road. A lanelet joins the intersection (``attributes["inferred_member"] = True``) when at
+    least 60 % of its area lies in the convex hull of the listed members and it is not an incoming.
+    """
+    if not inter.lane_ids:
+        return
+    hull = shapely.convex_hull(shapely.union_all([lanes[i].polygon for i in inter.lane_ids]))
+    skip = set(inter.lane_ids) | {p for arm in inter.incoming for p in arm}
+    ids = [lid for lid in lanes if lid not in skip and lanes[lid].drivable]
+    if not ids:
+        return
+    polys = np.array([lanes[i].polygon for i in ids], dtype=object)
+    share = shapely.area(shapely.intersection(polys, hull)) / np.maximum(shapely.area(polys), 1e-12)
+    extra = [lid for lid, f in zip(ids, share) if f >= INSIDE_SHARE]
+    for lid in extra:
+        lanes[lid].attributes["inferred_member"] = True
+    inter.lane_ids = inter.lane_ids + tuple(extra)
 
 
 def _assign_roads(lanes: dict[str, Lane]) -> None:
