@@ -12,7 +12,7 @@ from .parsing import FactSpec
 
 __all__ = ["FACTS", "register_fact", "fact"]
 
-_NEG = r"\bnot\b|\bno\b|n't\b|\bnone\b|\bneither\b|\bnor\b|prohibit|forbid|illegal|impossible|unavailable"
+_NEG = r"\bnot\b|cannot|\bno\b|n't\b|\bnone\b|\bneither\b|\bnor\b|prohibit|forbid|illegal|impossible|unavailable"
 _ALLOWED = (("not_allowed", _NEG), ("allowed", r"allow|possible|permit|\bcan\b|\bmay\b|available|legal"))
 _YES_NO = (("no", _NEG), ("yes", r"."))
 _LINE = (

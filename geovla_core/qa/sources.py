@@ -1,0 +1,85 @@
+"""Where QA scenes come from: planning scenes (:mod:`geovla_core.scenes`) and scene datasets on disk.
+
+Geo-QA sits above scenes in the data flow, so it reads them but they know nothing of it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator
+
+import numpy as np
+
+from ..errors import DatasetError
+from .scene import AgentState, QAScene
+
+__all__ = ["qa_scene_from_scene", "scenes_from_dataset"]
+
+
+def qa_scene_from_scene(scene: Any, image: Path | np.ndarray | Callable[[], np.ndarray] | None = None) -> QAScene:
+    """A :class:`QAScene` from a :class:`geovla_core.scenes.Scene`: ego pose, ego state, the agents
+    observed at frame 0 (the scene time), the route's lanes and the front image."""
+    agents = []
+    tracks = scene.agents
+    if tracks.num_agents:
+        valid = np.asarray(tracks.valid[0], dtype=bool)
+        for i in np.flatnonzero(valid):
+            x, y, h = (float(v) for v in tracks.poses[0, i])
+            agents.append(AgentState(
+                id=tracks.ids[i], agent_type=tracks.types[i], xy=(x, y), heading=h,
+                velocity=(float(tracks.velocity[0, i, 0]), float(tracks.velocity[0, i, 1])),
+                length=float(tracks.sizes[i, 0]), width=float(tracks.sizes[i, 1]),
+            ))
+    img = image if image is not None else scene.image
+    return QAScene(
+        token=scene.token, road_map=scene.load_map(), pose=tuple(float(v) for v in scene.ego_pose),
+        velocity=tuple(scene.ego_state.velocity), acceleration=tuple(scene.ego_state.acceleration),
+        agents=agents, route=list(scene.route.lane_ids) if scene.route is not None else None, image=img,
+        attributes={"scene_kind": scene.kind, "scenario": scene.scenario, "map": scene.map_ref.name},
+    )
+
+
+def scenes_from_dataset(path: str | Path, *, limit: int | None = None,
+                        progress: Callable[[Iterable], Iterable] | None = None) -> list[QAScene]:
+    """QA scenes for every scene of a planning-scene dataset directory (``geovla scenes build`` output).
+
+    Images are referenced, not loaded: each QA scene reads its front image only when the builder copies
+    it into ``map_qa_images/``.
+    """
+    try:
+        from ..scenes.dataset import SceneDataset
+    except ImportError as exc:  # pragma: no cover - the scenes package ships with the core
+        raise DatasetError(f"cannot read planning scenes: {exc}") from None
+    ds = SceneDataset(path)
+    n = len(ds) if limit is None else min(limit, len(ds))
+    out: list[QAScene] = []
+    it: Iterable[int] = range(n) if progress is None else progress(range(n))
+    for i in it:
+        scene = ds.scene(i, with_image=False) if _accepts_with_image(ds) else ds.scene(i)
+        image = _image_loader(ds, i, scene)
+        out.append(qa_scene_from_scene(scene, image))
+    return out
+
+
+def _accepts_with_image(ds: Any) -> bool:
+    import inspect
+
+    try:
+        return "with_image" in inspect.signature(ds.scene).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def _image_loader(ds: Any, index: int, scene: Any) -> Path | Callable[[], np.ndarray] | np.ndarray | None:
+    if getattr(scene, "image", None) is not None:
+        return scene.image
+    image_path = getattr(ds, "image_path", None)
+    if callable(image_path):
+        return Path(image_path(index))
+    return lambda: ds.scene(index).image
+
+
+def iter_scenes(scenes: Iterable[Any]) -> Iterator[QAScene]:
+    """Planning scenes (with images) as QA scenes."""
+    for s in scenes:
+        yield qa_scene_from_scene(s)
