@@ -1,0 +1,145 @@
+"""Atomic safetensors checkpoints of a stage-1 run: everything needed to continue exactly.
+
+One file ``step-00000042.safetensors`` per checkpoint, holding
+    ``param/<name>``          the trainable weights (LoRA and heads)
+    ``optim/<i>/<key>``       AdamW's per-parameter tensors (i = position in the optimiser's groups)
+    ``rng/<rank>/torch`` ...  every rank's torch (and CUDA) generator state
+and, in the safetensors header, one JSON document with the step, data position, optimiser scalars
+and groups, scheduler state, numpy/python RNG states and the config. Written to a temporary file in
+the same directory and moved into place with ``os.replace``, so a kill never leaves a torn file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from safetensors import safe_open
+from safetensors.torch import save_file
+
+from ..errors import GeovlaError
+
+_NAME = re.compile(r"^step-(\d{8})\.safetensors$")
+
+
+class CheckpointError(GeovlaError):
+    """A checkpoint is missing, torn or does not match the run being resumed."""
+
+
+def rng_state() -> dict[str, Any]:
+    """This process's RNG states: torch tensors plus JSON-able numpy/python states."""
+    np_state = np.random.get_state()
+    return {
+        "torch": torch.random.get_rng_state(),
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        "numpy": [np_state[0], np_state[1].tolist(), int(np_state[2]), int(np_state[3]), float(np_state[4])],
+        "python": _jsonable(random.getstate()),
+    }
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    torch.random.set_rng_state(state["torch"])
+    if state.get("cuda") and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+    n = state["numpy"]
+    np.random.set_state((n[0], np.asarray(n[1], dtype=np.uint32), n[2], n[3], n[4]))
+    random.setstate(_tupled(state["python"]))
+
+
+def _jsonable(x: Any) -> Any:
+    return [_jsonable(v) for v in x] if isinstance(x, (tuple, list)) else x
+
+
+def _tupled(x: Any) -> Any:
+    return tuple(_tupled(v) for v in x) if isinstance(x, list) else x
+
+
+@dataclass
+class Checkpoint:
+    step: int
+    params: dict[str, torch.Tensor]
+    optimizer: dict[str, Any]
+    scheduler: dict[str, Any]
+    rng: list[dict[str, Any]]  # one per rank
+    meta: dict[str, Any]
+    path: Path
+
+
+def save_checkpoint(directory: str | Path, step: int, params: dict[str, torch.Tensor], optimizer: torch.optim.Optimizer,
+                    scheduler: Any, rng_states: list[dict[str, Any]], meta: dict[str, Any], keep: int = 2) -> Path:
+    """Write ``step-<step>.safetensors`` atomically and delete all but the newest ``keep`` checkpoints."""
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    tensors: dict[str, torch.Tensor] = {f"param/{k}": v.detach().cpu().contiguous() for k, v in params.items()}
+    opt = optimizer.state_dict()
+    scalars: dict[str, dict[str, Any]] = {}
+    for idx, state in opt["state"].items():
+        for key, value in state.items():
+            if isinstance(value, torch.Tensor):
+                tensors[f"optim/{idx}/{key}"] = value.detach().cpu().contiguous()
+            else:
+                scalars.setdefault(str(idx), {})[key] = value
+    rng_json = []
+    for rank, st in enumerate(rng_states):
+        tensors[f"rng/{rank}/torch"] = st["torch"]
+        for i, c in enumerate(st["cuda"]):
+            tensors[f"rng/{rank}/cuda{i}"] = c
+        rng_json.append({"numpy": st["numpy"], "python": st["python"], "cuda": len(st["cuda"])})
+    header = {
+        "step": step, "meta": meta, "optimizer_groups": opt["param_groups"], "optimizer_scalars": scalars,
+        "optimizer_state_keys": sorted(str(k) for k in opt["state"]), "scheduler": scheduler.state_dict(),
+        "rng": rng_json, "format_version": 1,
+    }
+    final = out / f"step-{step:08d}.safetensors"
+    tmp = out / f".{final.name}.{os.getpid()}.tmp"
+    save_file(tensors, str(tmp), metadata={"geovla": json.dumps(header)})
+    with open(tmp, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(tmp, final)
+    for old in list_checkpoints(out)[:-keep] if keep > 0 else []:
+        old.unlink(missing_ok=True)
+    return final
+
+
+def list_checkpoints(directory: str | Path) -> list[Path]:
+    """Complete checkpoints in ``directory``, oldest first (temporary files are ignored)."""
+    d = Path(directory)
+    if not d.is_dir():
+        return []
+    return sorted((p for p in d.iterdir() if _NAME.match(p.name)), key=lambda p: p.name)
+
+
+def load_checkpoint(path: str | Path) -> Checkpoint:
+    path = Path(path)
+    try:
+        with safe_open(str(path), framework="pt") as fh:
+            header = json.loads(fh.metadata()["geovla"])
+            tensors = {k: fh.get_tensor(k) for k in fh.keys()}
+    except (OSError, KeyError, json.JSONDecodeError, Exception) as exc:  # safetensors raises its own types
+        raise CheckpointError(f"{path}: not a readable geovla checkpoint ({type(exc).__name__}: {exc})") from None
+    params = {k[len("param/"):]: v for k, v in tensors.items() if k.startswith("param/")}
+    state: dict[int, dict[str, Any]] = {int(k): {} for k in header["optimizer_state_keys"]}
+    for k, v in tensors.items():
+        if k.startswith("optim/"):
+            _, idx, key = k.split("/", 2)
+            state[int(idx)][key] = v
+    for idx, extra in header["optimizer_scalars"].items():
+        state[int(idx)].update(extra)
+    rng = []
+    for rank, st in enumerate(header["rng"]):
+        rng.append({"torch": tensors[f"rng/{rank}/torch"], "numpy": st["numpy"], "python": st["python"],
+                    "cuda": [tensors[f"rng/{rank}/cuda{i}"] for i in range(st["cuda"])]})
+    optimizer = {"state": state, "param_groups": header["optimizer_groups"]}
+    return Checkpoint(header["step"], params, optimizer, header["scheduler"], rng, header["meta"], path)
+
+
+def latest_checkpoint(directory: str | Path) -> Checkpoint | None:
+    found = list_checkpoints(directory)
+    return load_checkpoint(found[-1]) if found else None

@@ -1,0 +1,155 @@
+"""Stage-1 configuration: dataclasses, read from YAML with OmegaConf, overridden by ``key=value`` dotlists."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+from ..errors import ConfigError
+
+
+@dataclass
+class LoraSettings:
+    """peft LoRA on the backbone's vision-encoder and LLM targets (``Backbone.lora_targets``)."""
+
+    rank: int = 16
+    alpha: float = 32.0
+    dropout: float = 0.05
+    vision: bool = True  # adapt the vision encoder
+    llm: bool = True  # adapt the LLM
+    targets: Optional[list[str]] = None  # explicit peft target_modules; overrides vision/llm
+
+
+@dataclass
+class HeadSettings:
+    """The auxiliary projection heads g_v, g_t into the shared d_z space (discarded after stage 1)."""
+
+    dim: int = 128  # d_z
+    hidden: int = 0  # 0: LayerNorm + Linear; > 0: LayerNorm + Linear-GELU-Linear with this width
+    input_norm: bool = True  # LayerNorm on the pooled features first (their scale differs a lot)
+
+
+@dataclass
+class LossSettings:
+    tau: float = 0.07  # InfoNCE temperature (initial value when learned)
+    learn_tau: bool = False
+    max_logit_scale: float = 100.0  # clamp of 1/tau when learned (CLIP's choice)
+    qa_weight: float = 1.0  # lambda in L_pre = L_con + lambda * L_qa
+
+
+@dataclass
+class OptimSettings:
+    lr: float = 5e-4
+    weight_decay: float = 0.01
+    betas: list[float] = field(default_factory=lambda: [0.9, 0.999])
+    eps: float = 1e-8
+    warmup_steps: int = 10
+    min_lr_ratio: float = 0.0  # cosine decays to lr * min_lr_ratio
+    grad_clip: float = 1.0  # max global gradient norm (0 disables)
+    grad_accum: int = 1  # micro-batches per optimiser step
+
+
+@dataclass
+class DataSettings:
+    path: Optional[str] = None  # Geo-QA directory or JSONL (CLI only; ``pretrain`` takes a dataset object)
+    batch_size: int = 16  # global micro-batch: summed over all ranks
+    eval_size: int = 64  # held-out samples for retrieval accuracy (taken from the dataset, never trained on)
+    num_workers: int = 0
+    categories: Optional[list[str]] = None  # CLI: keep only these Geo-QA categories
+
+
+@dataclass
+class BackboneSettings:
+    """Which backbone the CLI builds: a registry name and the factory's config."""
+
+    name: str = "llava"
+    config: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class DistributedSettings:
+    strategy: str = "ddp"  # "ddp" or "fsdp" (used only when WORLD_SIZE > 1)
+    backend: str = "auto"  # "auto": nccl on GPU, gloo on CPU
+
+
+@dataclass
+class Stage1Config:
+    seed: int = 0
+    epochs: int = 1
+    max_steps: Optional[int] = None  # stop after this many optimiser steps (overrides epochs)
+    device: str = "auto"  # "auto", "cpu", "cuda", "cuda:1"
+    amp: bool = True  # bfloat16 autocast, on GPU only
+    log_every: int = 1
+    eval_every: int = 0  # 0: evaluate only before and after training
+    checkpoint_every: int = 50  # 0 disables periodic checkpoints
+    keep_checkpoints: int = 2
+    save_adapter: bool = True
+    save_merged: bool = True
+    tensorboard: bool = True  # if the tensorboard package is installed
+    progress: bool = True
+    lora: LoraSettings = field(default_factory=LoraSettings)
+    heads: HeadSettings = field(default_factory=HeadSettings)
+    loss: LossSettings = field(default_factory=LossSettings)
+    optim: OptimSettings = field(default_factory=OptimSettings)
+    data: DataSettings = field(default_factory=DataSettings)
+    backbone: BackboneSettings = field(default_factory=BackboneSettings)
+    distributed: DistributedSettings = field(default_factory=DistributedSettings)
+
+    def validate(self) -> "Stage1Config":
+        checks = [
+            (self.lora.rank > 0, "lora.rank must be positive"),
+            (0.0 <= self.lora.dropout < 1.0, "lora.dropout must be in [0, 1)"),
+            (self.heads.dim > 0, "heads.dim must be positive"),
+            (self.loss.tau > 0, "loss.tau must be positive"),
+            (self.loss.qa_weight >= 0, "loss.qa_weight must be >= 0"),
+            (self.optim.lr > 0, "optim.lr must be positive"),
+            (self.optim.grad_accum >= 1, "optim.grad_accum must be >= 1"),
+            (self.optim.warmup_steps >= 0, "optim.warmup_steps must be >= 0"),
+            (self.data.batch_size >= 2, "data.batch_size must be >= 2 (InfoNCE needs in-batch negatives)"),
+            (self.data.eval_size >= 0, "data.eval_size must be >= 0"),
+            (self.epochs >= 1 or self.max_steps, "epochs must be >= 1"),
+            (self.max_steps is None or self.max_steps >= 1, "max_steps must be >= 1"),
+            (self.distributed.strategy in ("ddp", "fsdp"), "distributed.strategy must be 'ddp' or 'fsdp'"),
+            (self.distributed.backend in ("auto", "nccl", "gloo"), "distributed.backend must be auto, nccl or gloo"),
+        ]
+        problems = [msg for ok, msg in checks if not ok]
+        if problems:
+            raise ConfigError("invalid stage-1 config: " + "; ".join(problems))
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def load_config(source: "str | Path | dict | Stage1Config | None" = None,
+                overrides: Sequence[str] = ()) -> Stage1Config:
+    """A validated :class:`Stage1Config` from a YAML path, a dict or a config, plus ``key=value`` overrides."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    base = OmegaConf.structured(Stage1Config)
+    try:
+        if isinstance(source, (str, Path)):
+            path = Path(source)
+            if not path.is_file():
+                raise ConfigError(f"{path}: config file not found")
+            layers = [OmegaConf.load(path)]
+        elif isinstance(source, Stage1Config):
+            layers = [OmegaConf.structured(source)]
+        elif isinstance(source, dict):
+            layers = [OmegaConf.create(source)]
+        elif source is None:
+            layers = []
+        else:
+            raise ConfigError(f"a stage-1 config must be a path, dict or Stage1Config, got {type(source).__name__}")
+        for item in overrides:
+            if "=" not in item:
+                raise ConfigError(f"override {item!r} must look like key=value (e.g. optim.lr=1e-4)")
+        merged = OmegaConf.merge(base, *layers, OmegaConf.from_dotlist(list(overrides)))
+        cfg = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as exc:
+        where = f"{source}: " if isinstance(source, (str, Path)) else ""
+        key = getattr(exc, "full_key", None)
+        raise ConfigError(f"{where}{'key ' + repr(key) + ': ' if key else ''}{exc.msg if hasattr(exc, 'msg') else exc}") from None
+    return cfg.validate()
