@@ -18,6 +18,7 @@ from ..version import API_VERSION, __version__
 COMMANDS: tuple[str, ...] = (
     "plugins",
     "map",
+    "qa",
 )
 
 

@@ -39,44 +39,36 @@ def qa_scene_from_scene(scene: Any, image: Path | np.ndarray | Callable[[], np.n
     )
 
 
-def scenes_from_dataset(path: str | Path, *, limit: int | None = None,
+def scenes_from_dataset(path: str | Path, *, split: str | None = "train", limit: int | None = None,
                         progress: Callable[[Iterable], Iterable] | None = None) -> list[QAScene]:
-    """QA scenes for every scene of a planning-scene dataset directory (``geovla scenes build`` output).
+    """QA scenes for the scenes of a planning-scene dataset directory (``geovla scenes build`` output).
 
-    Images are referenced, not loaded: each QA scene reads its front image only when the builder copies
-    it into ``map_qa_images/``.
+    ``split`` keeps one split (default ``"train"``: Geo-QA is training supervision, so held-out maps stay
+    unseen); None keeps all. Images are not loaded here: each QA scene reads its front image only when
+    the builder copies it into ``map_qa_images/``.
     """
-    try:
-        from ..scenes.dataset import SceneDataset
-    except ImportError as exc:  # pragma: no cover - the scenes package ships with the core
-        raise DatasetError(f"cannot read planning scenes: {exc}") from None
-    ds = SceneDataset(path)
+    from ..scenes.dataset import SceneDataset
+
+    ds = SceneDataset(path, split=split, load_images=False)
+    if len(ds) == 0:
+        raise DatasetError(f"{path}: no scenes" + (f" in split {split!r}" if split else ""))
     n = len(ds) if limit is None else min(limit, len(ds))
-    out: list[QAScene] = []
     it: Iterable[int] = range(n) if progress is None else progress(range(n))
+    out: list[QAScene] = []
     for i in it:
-        scene = ds.scene(i, with_image=False) if _accepts_with_image(ds) else ds.scene(i)
-        image = _image_loader(ds, i, scene)
-        out.append(qa_scene_from_scene(scene, image))
+        scene = ds.scene(i, load_image=False)
+        out.append(qa_scene_from_scene(scene, _image_loader(ds, i)))
     return out
 
 
-def _accepts_with_image(ds: Any) -> bool:
-    import inspect
+def _image_loader(ds: Any, index: int) -> Callable[[], np.ndarray]:
+    def load() -> np.ndarray:
+        image = ds.scene(index, load_image=True).image
+        if image is None:
+            raise DatasetError(f"{ds.root}: scene {index} has no front image")
+        return image
 
-    try:
-        return "with_image" in inspect.signature(ds.scene).parameters
-    except (TypeError, ValueError):
-        return False
-
-
-def _image_loader(ds: Any, index: int, scene: Any) -> Path | Callable[[], np.ndarray] | np.ndarray | None:
-    if getattr(scene, "image", None) is not None:
-        return scene.image
-    image_path = getattr(ds, "image_path", None)
-    if callable(image_path):
-        return Path(image_path(index))
-    return lambda: ds.scene(index).image
+    return load
 
 
 def iter_scenes(scenes: Iterable[Any]) -> Iterator[QAScene]:
