@@ -1,0 +1,242 @@
+"""The scene dataset on disk, its writer and its lazy, validating loader.
+
+Layout of a dataset directory::
+
+    manifest.json     format version, camera, counts by command / map / kind / scenario / split, holdout
+                      maps, and one short summary per record (token, split, map, kind, command, scenario)
+    scenes.jsonl      one JSON record per scene (see Scene.to_record), in the same order
+    front/<token>.png the front-camera image of each scene (RGB)
+
+The loader indexes the byte offset of every line when opened and parses a record only when it is
+asked for, so ``SceneDataset(root)[i]`` costs one line and one image. Every record is validated on
+read; a problem raises :class:`~geovla_core.errors.DatasetError` naming the file, the line and the field.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+import numpy as np
+from PIL import Image
+
+from geovla_core.errors import DatasetError, GeovlaError
+from geovla_core.types import Command, EgoState, PlanningInput, Trajectory
+
+from .camera import CameraConfig
+from .scene import AgentTracks, MapRef, Route, Scene
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "DatasetWriter", "SceneDataset", "SceneSample", "record_to_scene"]
+
+FORMAT = "geovla-scenes"
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+RECORDS = "scenes.jsonl"
+IMAGE_DIR = "front"
+
+
+@dataclass(frozen=True)
+class SceneSample:
+    """What a training or scoring loop reads: the planner's input, the expert, and the full scene
+    (world ego pose, tracks, route and map reference, for the scorer and for Geo-QA)."""
+
+    input: PlanningInput
+    expert: Trajectory
+    scene: Scene
+
+
+class DatasetWriter:
+    """Writes scenes (with images) into a new dataset directory; :meth:`close` writes the manifest."""
+
+    def __init__(self, root: str | Path, camera: CameraConfig, *, overwrite: bool = False,
+                 info: Mapping[str, Any] | None = None) -> None:
+        self.root = Path(root)
+        if (self.root / RECORDS).exists() and not overwrite:
+            raise DatasetError(f"{self.root}: already holds a scene dataset (pass overwrite to replace it)")
+        (self.root / IMAGE_DIR).mkdir(parents=True, exist_ok=True)
+        self.camera = camera
+        self.info = dict(info or {})
+        self._fh = open(self.root / RECORDS, "w", encoding="utf-8")
+        self._summaries: list[dict[str, str]] = []
+        self._tokens: set[str] = set()
+
+    def add(self, scene: Scene) -> None:
+        if scene.image is None:
+            raise DatasetError(f"scene {scene.token}: has no image to write")
+        if scene.token in self._tokens:
+            raise DatasetError(f"scene {scene.token}: duplicate token")
+        if any(c in scene.token for c in "/\\") or scene.token.startswith("."):
+            raise DatasetError(f"scene token {scene.token!r} is not a safe file name")
+        self._tokens.add(scene.token)
+        rel = f"{IMAGE_DIR}/{scene.token}.png"
+        Image.fromarray(scene.image).save(self.root / rel, compress_level=1)
+        self._fh.write(json.dumps(scene.to_record(rel), separators=(",", ":")) + "\n")
+        self._summaries.append({"token": scene.token, "split": scene.split, "map": scene.map_ref.name,
+                                "kind": scene.kind, "command": scene.command.name.lower(),
+                                "scenario": scene.scenario})
+
+    def close(self) -> dict[str, Any]:
+        self._fh.close()
+        s = self._summaries
+        count = lambda key: dict(sorted(Counter(r[key] for r in s).items()))  # noqa: E731
+        manifest = {
+            "format": FORMAT, "format_version": FORMAT_VERSION, "num_scenes": len(s),
+            "camera": self.camera.to_dict(),
+            "counts": {"command": count("command"), "map": count("map"), "kind": count("kind"),
+                       "scenario": count("scenario"), "split": count("split")},
+            **self.info,
+            "records": s,
+        }
+        (self.root / MANIFEST).write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+        return manifest
+
+    def __enter__(self) -> "DatasetWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if not self._fh.closed:
+            self.close()
+
+
+def _get(rec: Mapping[str, Any], key: str, where: str, kinds: type | tuple = object) -> Any:
+    if not isinstance(rec, Mapping) or key not in rec:
+        raise DatasetError(f"{where}: missing field '{key}'")
+    v = rec[key]
+    if not isinstance(v, kinds):
+        raise DatasetError(f"{where}: field '{key}' has type {type(v).__name__}")
+    return v
+
+
+def record_to_scene(rec: Mapping[str, Any], where: str, root: Path | None = None, load_image: bool = True) -> Scene:
+    """Build and validate a :class:`Scene` from one JSON record; ``where`` is ``"file:line"``."""
+    field = "?"
+    try:
+        field = "map"
+        m = _get(rec, "map", where, Mapping)
+        map_ref = MapRef(str(_get(m, "path", f"{where}: map", str)), str(_get(m, "name", f"{where}: map", str)))
+        field = "expert"
+        expert = Trajectory.from_dict(_get(rec, "expert", where, Mapping), where=f"{where}: field 'expert'")
+        field = "ego_state"
+        es = _get(rec, "ego_state", where, Mapping)
+        ego_state = EgoState(tuple(_get(es, "velocity", where, list)), tuple(_get(es, "acceleration", where, list)))
+        field = "agents"
+        agents = AgentTracks.from_dict(_get(rec, "agents", where, Mapping))
+        field = "route"
+        r = rec.get("route")
+        route = None if r is None else Route.from_dict(r)
+        field = "command"
+        command = Command.parse(_get(rec, "command", where, (str, int)))
+        image = None
+        field = "image"
+        img_rel = rec.get("image")
+        if load_image and root is not None:
+            if not isinstance(img_rel, str) or not img_rel:
+                raise DatasetError(f"{where}: field 'image' must be a relative path inside the dataset")
+            image = _read_image(root, img_rel, rec.get("image_shape"), where)
+        field = "scene"
+        return Scene(
+            token=str(_get(rec, "token", where, str)), kind=str(_get(rec, "kind", where, str)), map_ref=map_ref,
+            ego_pose=_get(rec, "ego_pose", where, list), history=_get(rec, "history", where, list),
+            ego_state=ego_state, command=command, expert=expert, agents=agents, route=route,
+            scenario=str(rec.get("scenario", "unknown")), image=image, split=str(rec.get("split", "train")),
+            meta=dict(rec.get("meta") or {}),
+        )
+    except DatasetError:
+        raise
+    except (GeovlaError, KeyError, TypeError, ValueError) as exc:
+        msg = str(exc).strip("'\"")
+        raise DatasetError(f"{where}: field '{field}': {msg}") from None
+
+
+def _read_image(root: Path, rel: str, shape: Any, where: str) -> np.ndarray:
+    base = root.resolve()
+    path = (root / rel).resolve()
+    if Path(rel).is_absolute() or not path.is_relative_to(base):
+        raise DatasetError(f"{where}: field 'image': path {rel!r} escapes the dataset root {root}")
+    if not path.is_file():
+        raise DatasetError(f"{where}: field 'image': missing image file {path}")
+    try:
+        with Image.open(path) as im:
+            img = np.asarray(im.convert("RGB"))
+    except OSError as exc:
+        raise DatasetError(f"{where}: field 'image': cannot read {path}: {exc}") from None
+    if shape is not None and list(img.shape) != list(shape):
+        raise DatasetError(f"{where}: field 'image': {path} has shape {list(img.shape)}, record says {list(shape)}")
+    return img
+
+
+class SceneDataset:
+    """Lazy, indexable view of a scene dataset directory.
+
+    ``split`` keeps only records of that split (``"train"`` or ``"holdout"``, see the builder's
+    ``holdout`` maps); ``load_images=False`` skips the PNGs (e.g. for Geo-QA over maps only).
+    ``ds[i]`` is a :class:`SceneSample`; :meth:`scene` gives just the :class:`Scene`.
+    """
+
+    def __init__(self, root: str | Path, split: str | None = None, *, load_images: bool = True) -> None:
+        self.root = Path(root)
+        mpath = self.root / MANIFEST
+        if not mpath.is_file():
+            raise DatasetError(f"{self.root}: not a scene dataset (no {MANIFEST})")
+        try:
+            self.manifest = json.loads(mpath.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise DatasetError(f"{mpath}: line {exc.lineno}: invalid JSON ({exc.msg})") from None
+        if self.manifest.get("format") != FORMAT:
+            raise DatasetError(f"{mpath}: field 'format' is {self.manifest.get('format')!r}, expected {FORMAT!r}")
+        if self.manifest.get("format_version") != FORMAT_VERSION:
+            raise DatasetError(f"{mpath}: field 'format_version' is {self.manifest.get('format_version')!r}, "
+                               f"this geovla reads version {FORMAT_VERSION}")
+        self.camera = CameraConfig.from_dict(self.manifest.get("camera"))
+        self.records_path = self.root / RECORDS
+        if not self.records_path.is_file():
+            raise DatasetError(f"{self.root}: missing {RECORDS}")
+        offsets = []
+        pos = 0
+        with open(self.records_path, "rb") as fh:
+            for line in fh:
+                if line.strip():
+                    offsets.append(pos)
+                pos += len(line)
+        summaries = self.manifest.get("records", [])
+        if len(summaries) != len(offsets):
+            raise DatasetError(f"{mpath}: field 'records' lists {len(summaries)} scenes but {RECORDS} has {len(offsets)}")
+        keep = [i for i, r in enumerate(summaries) if split is None or r.get("split") == split]
+        self._lines = keep  # line numbers (0-based) of the kept records
+        self._offsets = offsets
+        self.summaries = [summaries[i] for i in keep]
+        self.load_images = load_images
+
+    def __len__(self) -> int:
+        return len(self._lines)
+
+    def _record(self, i: int) -> tuple[dict, str]:
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"scene index {i} out of range for {len(self)} scenes")
+        line = self._lines[i]
+        with open(self.records_path, "rb") as fh:
+            fh.seek(self._offsets[line])
+            raw = fh.readline()
+        where = f"{self.records_path}:{line + 1}"
+        try:
+            rec = json.loads(raw)
+        except json.JSONDecodeError as exc:
+            raise DatasetError(f"{where}: invalid JSON ({exc.msg} at column {exc.colno})") from None
+        if not isinstance(rec, dict):
+            raise DatasetError(f"{where}: a record must be a JSON object")
+        return rec, where
+
+    def scene(self, i: int, *, load_image: bool | None = None) -> Scene:
+        rec, where = self._record(i)
+        return record_to_scene(rec, where, self.root, self.load_images if load_image is None else load_image)
+
+    def __getitem__(self, i: int) -> SceneSample:
+        sc = self.scene(i, load_image=True)
+        return SceneSample(sc.planning_input(), sc.expert, sc)
+
+    def __iter__(self) -> Iterator[SceneSample]:
+        for i in range(len(self)):
+            yield self[i]
