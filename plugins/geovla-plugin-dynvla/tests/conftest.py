@@ -117,3 +117,12 @@ def backbone_family():
     unregister_plugin(name)
 
 
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    """Tiny models on a shared 2-core box run several times faster on one thread (no contention)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

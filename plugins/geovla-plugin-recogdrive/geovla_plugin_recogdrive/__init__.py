@@ -1,0 +1,10 @@
+"""geovla-plugin-recogdrive: the ReCogDrive-style diffusion planner for geovla."""
+
+from .configuration_recogdrive import TARGET_RANGES, ReCogDriveConfig
+from .modeling_recogdrive import ReCogDriveDecoder
+from .planner_recogdrive import ReCogDrivePlanner, build_planner
+from .processing_recogdrive import TrajectoryNormalizer, ego_status
+from .scheduling_recogdrive import DDIMScheduler, cosine_betas
+
+__all__ = ["DDIMScheduler", "ReCogDriveConfig", "ReCogDriveDecoder", "ReCogDrivePlanner", "TARGET_RANGES",
+           "TrajectoryNormalizer", "build_planner", "cosine_betas", "ego_status"]

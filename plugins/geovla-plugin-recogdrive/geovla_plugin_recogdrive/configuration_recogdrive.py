@@ -1,0 +1,85 @@
+"""ReCogDrive decoder configuration: DiT sizes, diffusion schedule, target ranges, validation.
+
+Defaults are tiny (CPU tests); :meth:`ReCogDriveConfig.original` gives the published small planner
+(D 384 = 8 heads x 48, 16 DiT blocks); pass ``d_model=1536`` for the large one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from geovla_core import ConfigError
+
+#: ReCogDrive's min-max ranges of the NAVSIM targets (x, y in metres, heading in radians)
+TARGET_RANGES: tuple[tuple[float, float], ...] = ((-1.57, 65.17), (-19.68, 22.32), (-1.67, 1.86))
+
+
+@dataclass
+class ReCogDriveConfig:
+    num_poses: int = 8
+    interval_s: float = 0.5
+    history_len: int = 4
+    d_model: int = 64
+    num_layers: int = 4  # DiT blocks, alternating self-attention (even) and cross-attention (odd)
+    num_heads: int = 4
+    ffn_dim: int = 0  # SwiGLU hidden size; 0 = 8/3 * d_model rounded to a multiple of 8
+    train_timesteps: int = 100
+    inference_steps: int = 5
+    sample_seed: int = 0  # initial DDIM noise is drawn from this seed, so inference is deterministic
+    target_ranges: tuple[tuple[float, float], ...] = TARGET_RANGES
+    history_scale: float = 10.0
+    state_scale: float = 10.0
+    rope_base: float = 10000.0
+
+    def __post_init__(self) -> None:
+        self.target_ranges = tuple((float(lo), float(hi)) for lo, hi in self.target_ranges)  # type: ignore[assignment]
+        self.validate()
+
+    def validate(self) -> None:
+        for name in ("num_poses", "history_len", "d_model", "num_layers", "num_heads", "train_timesteps",
+                     "inference_steps"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
+                raise ConfigError(f"recogdrive config field '{name}' must be a positive integer, got {value!r}")
+        if not isinstance(self.ffn_dim, int) or self.ffn_dim < 0:
+            raise ConfigError(f"recogdrive config field 'ffn_dim' must be a non-negative integer, got {self.ffn_dim!r}")
+        if self.d_model % self.num_heads or (self.d_model // self.num_heads) % 2:
+            raise ConfigError(f"recogdrive config: d_model {self.d_model} / num_heads {self.num_heads} must be an "
+                              f"even integer head size (RoPE rotates pairs)")
+        if self.inference_steps > self.train_timesteps:
+            raise ConfigError(f"recogdrive config: inference_steps {self.inference_steps} exceeds "
+                              f"train_timesteps {self.train_timesteps}")
+        if len(self.target_ranges) != 3 or any(not hi > lo for lo, hi in self.target_ranges):
+            raise ConfigError(f"recogdrive config field 'target_ranges' must be 3 (low, high) pairs with "
+                              f"high > low, got {self.target_ranges!r}")
+        for name in ("interval_s", "history_scale", "state_scale", "rope_base"):
+            if not float(getattr(self, name)) > 0:
+                raise ConfigError(f"recogdrive config field '{name}' must be positive, got {getattr(self, name)!r}")
+
+    @property
+    def swiglu_dim(self) -> int:
+        return self.ffn_dim or max(8, int(round(self.d_model * 8 / 3 / 8)) * 8)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["target_ranges"] = [list(r) for r in self.target_ranges]
+        return d
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None, where: str = "recogdrive config") -> "ReCogDriveConfig":
+        data = dict(data or {})
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        try:
+            return cls(**data)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+
+    @classmethod
+    def original(cls, **overrides: Any) -> "ReCogDriveConfig":
+        """The published small planner: D 384 (8 heads x 48), 16 DiT blocks, 100/5 DDIM steps."""
+        return cls(**{**dict(d_model=384, num_layers=16, num_heads=8), **overrides})

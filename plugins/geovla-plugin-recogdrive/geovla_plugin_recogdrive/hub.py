@@ -1,0 +1,117 @@
+"""Backbone resolution and the planner's on-disk format (safetensors weights + JSON config).
+
+A planner directory::
+
+    geovla_planner.json     {"planner": NAME, "format_version": 1, "decoder": {...}, "feature_dim": d_h,
+                             "backbone": "backbone" | null}
+    decoder.safetensors     the decoder's state dict
+    backbone/               the backbone's own save_pretrained output (with geovla_backbone.json naming
+                            its registered family), when the backbone can save itself
+
+(The same small module ships in each planner plugin so that each installs alone.)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from geovla_core import ConfigError, GeovlaError, ValidationError, __version__, get_registry
+
+PLANNER_FILE = "geovla_planner.json"
+BACKBONE_FILE = "geovla_backbone.json"
+WEIGHTS_FILE = "decoder.safetensors"
+FORMAT_VERSION = 1
+
+
+def resolve_backbone(spec: Any, path: str | os.PathLike | None = None,
+                     options: Mapping[str, Any] | None = None) -> Any:
+    """A ready backbone object, a registered family name (with an optional local ``path``), or a saved dir."""
+    if spec is None:
+        raise ConfigError("planner config needs 'backbone': a backbone object, a registered backbone family name "
+                          "(with 'backbone_path' for local weights), or a directory saved by a backbone")
+    if not isinstance(spec, (str, os.PathLike)):
+        missing = [m for m in ("encode", "parameters") if not callable(getattr(spec, m, None))]
+        if missing or not hasattr(spec, "hidden_size"):
+            raise ConfigError(f"'backbone' object {type(spec).__name__} is not a geovla Backbone "
+                              f"(needs hidden_size, encode(), parameters())")
+        return spec
+    family, where = str(spec), path
+    marker = Path(str(spec)) / BACKBONE_FILE
+    if marker.is_file():
+        family, where = read_backbone_family(marker), str(spec)
+    cfg = dict(options or {})
+    if where is not None:
+        if not Path(where).exists():
+            raise ConfigError(f"backbone path {where} does not exist")
+        cfg["pretrained"] = str(where)
+    return get_registry("backbone").get(family)(cfg)
+
+
+def read_backbone_family(marker: Path) -> str:
+    try:
+        info = json.loads(marker.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{marker}: cannot read the backbone marker ({exc})") from None
+    family = info.get("family") or info.get("name") if isinstance(info, dict) else None
+    if not isinstance(family, str):
+        raise ConfigError(f"{marker}: field 'family' (the registered backbone name) is missing")
+    return family
+
+
+def save_planner(directory: str | os.PathLike, name: str, decoder_config: Mapping[str, Any],
+                 decoder: torch.nn.Module, backbone: Any, save_backbone: bool = True,
+                 extra_files: Mapping[str, bytes] | None = None) -> Path:
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu().contiguous() for k, v in decoder.state_dict().items()}
+    save_file(state, str(out / WEIGHTS_FILE))
+    for fname, data in (extra_files or {}).items():
+        (out / fname).write_bytes(data)
+    backbone_dir = None
+    if save_backbone and callable(getattr(backbone, "save_pretrained", None)):
+        backbone.save_pretrained(str(out / "backbone"))
+        backbone_dir = "backbone"
+    info = {"planner": name, "format_version": FORMAT_VERSION, "geovla_core": __version__,
+            "decoder": dict(decoder_config), "feature_dim": int(backbone.hidden_size), "backbone": backbone_dir}
+    tmp = out / (PLANNER_FILE + ".tmp")
+    tmp.write_text(json.dumps(info, indent=2))
+    os.replace(tmp, out / PLANNER_FILE)
+    return out
+
+
+def read_planner(directory: str | os.PathLike, name: str) -> tuple[dict[str, Any], dict[str, torch.Tensor], Path | None]:
+    """(planner json, decoder state dict, backbone dir or None) of a saved planner, validated."""
+    root = Path(directory)
+    marker = root / PLANNER_FILE
+    if not marker.is_file():
+        raise ConfigError(f"{root} is not a saved geovla planner (no {PLANNER_FILE})")
+    try:
+        info = json.loads(marker.read_text())
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{marker}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+    if info.get("planner") != name:
+        raise ConfigError(f"{marker}: field 'planner' is {info.get('planner')!r}, this loader reads {name!r}")
+    if info.get("format_version") != FORMAT_VERSION:
+        raise ConfigError(f"{marker}: unsupported format_version {info.get('format_version')!r} (expected {FORMAT_VERSION})")
+    for key in ("decoder", "feature_dim"):
+        if key not in info:
+            raise ConfigError(f"{marker}: field '{key}' is missing")
+    try:
+        state = load_file(str(root / WEIGHTS_FILE))
+    except (OSError, GeovlaError, Exception) as exc:  # safetensors raises its own error types
+        raise ConfigError(f"{root / WEIGHTS_FILE}: cannot read decoder weights ({exc})") from None
+    backbone_dir = root / info["backbone"] if info.get("backbone") else None
+    return info, state, backbone_dir
+
+
+def load_state(module: torch.nn.Module, state: Mapping[str, torch.Tensor], where: str) -> None:
+    result = module.load_state_dict(dict(state), strict=False)
+    if result.missing_keys or result.unexpected_keys:
+        raise ValidationError(f"{where}: decoder weights do not match the config "
+                              f"(missing {result.missing_keys[:5]}, unexpected {result.unexpected_keys[:5]})")

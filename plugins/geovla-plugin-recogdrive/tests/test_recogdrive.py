@@ -1,0 +1,144 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from geovla_core import BackboneOutput, ConfigError, check_planner, get_registry, images_to_tensor, stack_inputs
+from geovla_core.plugins import GeovlaPluginManager
+from geovla_plugin_recogdrive import (DDIMScheduler, ReCogDriveConfig, ReCogDrivePlanner, TrajectoryNormalizer,
+                                      build_planner, cosine_betas, ego_status)
+from geovla_plugin_recogdrive import plugin as recogdrive_plugin
+
+TINY = dict(d_model=64, num_layers=4, num_heads=4)
+
+
+def batch(planner, samples):
+    inputs = [s[0] for s in samples]
+    b = stack_inputs(inputs)
+    with torch.no_grad():
+        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts(inputs))
+    target = torch.from_numpy(np.stack([s[1].poses for s in samples])).float()
+    return feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]), torch.from_numpy(b["command"]), target
+
+
+def test_cosine_schedule_and_ddim_timesteps():
+    betas = cosine_betas(100)
+    assert betas.shape == (100,) and (betas > 0).all() and (betas <= 0.999).all()
+    sched = DDIMScheduler(100, 5)
+    assert sched.timesteps.tolist() == [80, 60, 40, 20, 0]
+    assert (sched.alphas_cumprod.diff() < 0).all()
+
+
+def test_ddim_with_the_true_noise_recovers_the_clean_sample():
+    sched = DDIMScheduler(100, 5)
+    torch.manual_seed(0)
+    x0 = torch.rand(3, 8, 3) * 1.6 - 0.8
+    eps = torch.randn_like(x0)
+    x = sched.add_noise(x0, eps, torch.full((3,), 80))
+    for t in sched.timesteps.tolist():
+        x = sched.step(eps, t, x)
+    torch.testing.assert_close(x, x0, atol=1e-5, rtol=0)
+
+
+def test_normalizer_uses_the_original_ranges_and_clamps():
+    norm = TrajectoryNormalizer(ReCogDriveConfig())
+    poses = torch.tensor([[[-1.57, -19.68, -1.67], [65.17, 22.32, 1.86], [200.0, -50.0, 0.0]]])
+    n = norm.normalize(poses)
+    torch.testing.assert_close(n[0, :2], torch.tensor([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]]))
+    assert n[0, 2, 0] == 1.0 and n[0, 2, 1] == -1.0
+    inside = torch.tensor([[[10.0, 2.0, 0.3]]])
+    torch.testing.assert_close(norm.denormalize(norm.normalize(inside)), inside)
+
+
+def test_ego_status_is_command_one_hot_velocity_acceleration():
+    s = ego_status(torch.tensor([[5.0, 0.0, 1.0, -1.0]]), torch.tensor([2]), state_scale=10.0)
+    torch.testing.assert_close(s, torch.tensor([[0.0, 0.0, 1.0, 0.0, 0.5, 0.0, 0.1, -0.1]]))
+
+
+def test_config_errors(backbone):
+    with pytest.raises(ConfigError, match="num_layer"):
+        build_planner({"backbone": backbone, "num_layer": 2})
+    with pytest.raises(ConfigError, match="inference_steps"):
+        build_planner({"backbone": backbone, "inference_steps": 200})
+    assert ReCogDriveConfig.original().d_model == 384 and ReCogDriveConfig.original().num_layers == 16
+
+
+def test_blocks_alternate_and_start_as_identity(backbone, dataset):
+    planner = build_planner({"backbone": backbone, **TINY})
+    dec = planner.decoder
+    assert [b.cross for b in dec.blocks] == [False, True, False, True]
+    feats, hist, ego, cmd, _ = batch(planner, dataset[:2])
+    x = torch.randn(2, 8, 3)
+    c = torch.randn(2, 64)
+    ctx = dec.feature_encoder(feats.hidden_states)
+    for block in dec.blocks:  # adaLN-Zero gates are zero at init
+        torch.testing.assert_close(block(x.new_ones(2, 8, 64), c, ctx, feats.attention_mask.bool()), x.new_ones(2, 8, 64))
+
+
+def test_cross_attention_ignores_masked_tokens(backbone, dataset):
+    torch.manual_seed(0)
+    planner = build_planner({"backbone": backbone, **TINY})
+    for p in planner.decoder.parameters():  # make every block active
+        torch.nn.init.normal_(p, 0, 0.2)
+    feats, hist, ego, cmd, _ = batch(planner, dataset[:2])
+    padded = BackboneOutput(torch.cat([feats.hidden_states, torch.randn(2, 5, 32) * 100], 1),
+                            torch.cat([feats.attention_mask, torch.zeros(2, 5, dtype=torch.long)], 1))
+    torch.testing.assert_close(planner.decoder.predict(padded, hist, ego, cmd), planner.decoder.predict(feats, hist, ego, cmd))
+
+
+def test_loss_falls_and_sampling_approaches_the_expert(backbone, dataset):
+    torch.manual_seed(0)
+    planner = build_planner({"backbone": backbone, **TINY})
+    check_planner(planner)
+    feats, hist, ego, cmd, target = batch(planner, dataset)
+    dec = planner.decoder
+
+    def eval_loss():
+        torch.manual_seed(99)  # same timesteps and noise each evaluation
+        with torch.no_grad():
+            return sum(dec.loss(feats, hist, ego, cmd, target).item() for _ in range(8)) / 8
+
+    first = eval_loss()
+    err0 = (dec.predict(feats, hist, ego, cmd) - target)[..., :2].norm(dim=-1).mean().item()
+    opt = torch.optim.AdamW(dec.parameters(), lr=2e-3)
+    torch.manual_seed(1)
+    for _ in range(60):
+        loss = dec.loss(feats, hist, ego, cmd, target)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    last = eval_loss()
+    err = (dec.predict(feats, hist, ego, cmd) - target)[..., :2].norm(dim=-1).mean().item()
+    assert last < 0.5 * first, (first, last)
+    assert err < 0.5 * err0, (err0, err)
+
+
+def test_inference_is_deterministic_and_finite(backbone, dataset):
+    planner = build_planner({"backbone": backbone, **TINY})
+    a, b = planner.plan(dataset[0][0]), planner.plan(dataset[0][0])
+    np.testing.assert_array_equal(a.poses, b.poses)
+    assert a.poses.shape == (8, 3) and np.isfinite(a.poses).all()
+    with torch.no_grad():
+        for p in planner.decoder.parameters():
+            p.fill_(1e30)  # diverged weights still give a finite, in-range trajectory
+    bad = planner.decoder.predict(*batch(planner, dataset[:3])[:4])
+    assert torch.isfinite(bad).all() and bad.shape == (3, 8, 3)
+
+
+def test_save_load_round_trip_gives_identical_outputs(backbone, dataset, backbone_family, tmp_path):
+    torch.manual_seed(0)
+    planner = build_planner({"backbone": backbone, **TINY})
+    for p in planner.decoder.parameters():
+        torch.nn.init.normal_(p, 0, 0.1)
+    planner.save_pretrained(tmp_path / "p")
+    loaded = get_registry("planner").get("recogdrive")({"pretrained": str(tmp_path / "p")})
+    assert isinstance(loaded, ReCogDrivePlanner)
+    for inp, _ in dataset[:4]:
+        np.testing.assert_array_equal(planner.plan(inp).poses, loaded.plan(inp).poses)
+
+
+def test_plugin_registers_the_planner_through_the_hook():
+    pm = GeovlaPluginManager()
+    pm.register(recogdrive_plugin, "recogdrive")
+    assert pm.failures == [] and pm.registry("planner").get("recogdrive") is build_planner
