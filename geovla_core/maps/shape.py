@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from geovla_core.maps.geometry import arc_lengths, interpolate
+from geovla_core.maps.geometry import arc_lengths
 
 if TYPE_CHECKING:
     from geovla_core.maps.roadmap import RoadMap
@@ -40,38 +40,53 @@ class RoadShape:
         return float(np.rad2deg(self.heading_change))
 
 
-def curvature_profile(points: np.ndarray, step: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """``(s, kappa)``: signed curvature at the chord midpoints of the polyline resampled every
-    ``step`` m (turning angle between consecutive chords / their spacing). For vertices on a circle
-    of radius R this is 1/R up to O(step^2 / R^2)."""
-    cum = arc_lengths(points)
-    n = max(int(np.ceil(cum[-1] / step)), 2)
-    s = np.linspace(0.0, cum[-1], n + 1)
-    p = interpolate(points, s, cum)
-    d = np.diff(p, axis=0)
-    h = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-    ds = cum[-1] / n
-    if len(h) < 2:
-        return np.array([0.5 * cum[-1]]), np.zeros(1)
-    return s[1:-1], np.diff(h) / ds
+def _heading_function(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(m, h)``: arc length of each segment's midpoint and its unwrapped heading. For vertices on a
+    circle the chord direction is the exact tangent at the chord's midpoint, so heading interpolated
+    linearly between midpoints turns at exactly 1/R."""
+    d = np.diff(points, axis=0)
+    seg = np.linalg.norm(d, axis=1)
+    keep = seg > 1e-9
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    m = (cum[:-1] + 0.5 * seg)[keep]
+    h = np.unwrap(np.arctan2(d[keep, 1], d[keep, 0]))
+    return m, h
 
 
-def polyline_shape(points: np.ndarray, *, window: float = 5.0, straight_deg: float = STRAIGHT_HEADING_DEG,
-                   lane_ids: Sequence[str] = ()) -> RoadShape:
-    """Classify a polyline (in driving order) by its net heading change."""
-    cum = arc_lengths(points)
-    length = float(cum[-1])
-    if length <= 1e-6:
-        return RoadShape("straight", 0.0, 0.0, 0.0, 0.0, float("inf"), tuple(lane_ids))
-    step = float(np.clip(length / 50.0, 0.25, 1.0))
-    s, kappa = curvature_profile(points, step)
-    change = float(np.sum(kappa) * (length / max(len(kappa) + 1, 1)))
-    span = length - length / (len(kappa) + 1)  # midpoint of the first chord to midpoint of the last
-    mean = change / span if span > 0 else 0.0
-    change = mean * length  # chord headings sit half a step inside each end: extend to the full length
-    k = max(int(round(window / step)), 1)
-    smooth = np.convolve(kappa, np.ones(k) / k, mode="valid") if len(kappa) >= k else np.array([kappa.mean()])
-    peak = float(smooth[np.argmax(np.abs(smooth))])
+def curvature_profile(points: np.ndarray, step: float = 1.0, window: float = 5.0,
+                      s_range: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(s, kappa)``: signed curvature every ``step`` m, as the heading change over ``window`` m
+    centred on ``s`` divided by ``window`` (heading interpolated between segment midpoints),
+    optionally only for windows inside ``s_range``."""
+    m, h = _heading_function(points)
+    if len(m) < 2:
+        return np.array([m[0] if len(m) else 0.0]), np.zeros(1)
+    a, b = (m[0], m[-1]) if s_range is None else (max(s_range[0], m[0]), min(s_range[1], m[-1]))
+    w = max(min(window, b - a), 1e-6)
+    lo, hi = a + 0.5 * w, b - 0.5 * w
+    s = np.arange(lo, hi + 1e-9, step) if hi > lo else np.array([0.5 * (lo + hi)])
+    kappa = (np.interp(s + 0.5 * w, m, h) - np.interp(s - 0.5 * w, m, h)) / w
+    return s, kappa
+
+
+def polyline_shape(points: np.ndarray, *, s_range: tuple[float, float] | None = None, window: float = 5.0,
+                   straight_deg: float = STRAIGHT_HEADING_DEG, lane_ids: Sequence[str] = ()) -> RoadShape:
+    """Classify a polyline (in driving order), or its stretch ``s_range``, by its net heading change
+    (see :class:`RoadShape`). Pass whole lane centerlines with an ``s_range`` rather than cut ones: a
+    cut end segment no longer has its chord midpoint where the tangent matches."""
+    total = float(arc_lengths(points)[-1])
+    s0, s1 = (0.0, total) if s_range is None else (max(0.0, s_range[0]), min(total, s_range[1]))
+    length = s1 - s0
+    m, h = _heading_function(points)
+    if length <= 1e-6 or len(m) < 2:
+        return RoadShape("straight", max(length, 0.0), 0.0, 0.0, 0.0, float("inf"), tuple(lane_ids))
+    a, b = max(s0, m[0]), min(s1, m[-1])
+    if b - a <= 1e-9:  # the stretch lies within one segment: straight by construction
+        return RoadShape("straight", length, 0.0, 0.0, 0.0, float("inf"), tuple(lane_ids))
+    mean = float((np.interp(b, m, h) - np.interp(a, m, h)) / (b - a))
+    change = mean * length  # midpoint headings sit half a segment inside the ends: extend to the full length
+    _, kappa = curvature_profile(points, step=min(1.0, window / 4), window=window, s_range=(s0, s1))
+    peak = float(kappa[np.argmax(np.abs(kappa))])
     if abs(np.rad2deg(change)) < straight_deg:
         kind = "straight"
     else:
@@ -88,5 +103,10 @@ def road_shape_ahead(rmap: "RoadMap", lane_id: str, s: float, distance: float = 
     dead end."""
     from geovla_core.maps.routing import path_ahead
 
+    from geovla_core.maps.geometry import concat_polylines
+
     route = path_ahead(rmap, lane_id, s, distance, prefer=prefer)
-    return polyline_shape(route.centerline, window=window, straight_deg=straight_deg, lane_ids=route.lane_ids)
+    full = concat_polylines([rmap.lanes[i].centerline for i in route.lane_ids])
+    s0 = float(route.start_s)
+    return polyline_shape(full, s_range=(s0, s0 + route.length), window=window, straight_deg=straight_deg,
+                          lane_ids=route.lane_ids)
