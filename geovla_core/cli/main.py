@@ -19,6 +19,7 @@ COMMANDS: tuple[str, ...] = (
     "plugins",
     "map",
     "qa",
+    "scenes",
 )
 
 

@@ -31,6 +31,8 @@ DASH_GAP_M = 6.0
 MARKING_WIDTH_M = 0.15
 CURB_WIDTH_M = 0.3
 BORDER_WIDTH_M = 0.3
+# class codes of painted lines (the same numbers as render.Label)
+LABEL_BORDER, LABEL_CURB, LABEL_DASHED, LABEL_SOLID = 5, 6, 7, 8
 
 
 def dash_pieces(points: np.ndarray, on: float = DASH_LENGTH_M, off: float = DASH_GAP_M) -> list[np.ndarray]:
@@ -44,36 +46,48 @@ def dash_pieces(points: np.ndarray, on: float = DASH_LENGTH_M, off: float = DASH
 SAMPLE_SPACING_M = 0.1
 
 
-@dataclass
-class _Lines:
-    """A set of polylines, densely sampled (every ``SAMPLE_SPACING_M``) into a KD-tree.
-
-    Point-to-line distance is then one nearest-neighbour query; sampling overestimates it by at most
-    half the spacing, which :meth:`near` adds to the tolerance.
-    """
-
-    lines: list[np.ndarray]
-    tree: cKDTree | None
-
-    @classmethod
-    def of(cls, lines: list[np.ndarray]) -> "_Lines":
-        pts = [_densify(p, SAMPLE_SPACING_M) for p in lines]
-        return cls(lines, cKDTree(np.concatenate(pts)) if pts else None)
-
-    def near(self, xy: np.ndarray, dist: np.ndarray) -> np.ndarray:
-        """Bool mask of points within ``dist`` (per point) of any line."""
-        if self.tree is None or len(xy) == 0:
-            return np.zeros(len(xy), dtype=bool)
-        tol = np.sqrt(np.asarray(dist, dtype=np.float64) ** 2 + (SAMPLE_SPACING_M / 2.0) ** 2)
-        d, _ = self.tree.query(xy, k=1, distance_upper_bound=float(np.max(tol)))
-        return d <= tol
-
-
 def _densify(points: np.ndarray, step: float) -> np.ndarray:
     cum = arc_lengths(points)
     n = max(int(np.ceil(cum[-1] / step)) + 1, 2)
     s = np.linspace(0.0, cum[-1], n)
     return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
+
+
+@dataclass
+class _LineClasses:
+    """All painted line classes in one KD-tree: a ground point takes the class of the nearest line
+    sample when it lies within that class's half width (or half the pixel footprint)."""
+
+    tree: cKDTree | None
+    label: np.ndarray  # class code of each sample
+    half_width: np.ndarray  # per class code
+
+    @classmethod
+    def of(cls, classes: list[tuple[int, float, list[np.ndarray]]]) -> "_LineClasses":
+        pts, lab = [], []
+        half = np.zeros(max([c for c, _, _ in classes] + [0]) + 1)
+        for code, width, lines in classes:
+            half[code] = width / 2.0
+            for line in lines:
+                d = _densify(line, SAMPLE_SPACING_M)
+                pts.append(d)
+                lab.append(np.full(len(d), code, dtype=np.uint8))
+        if not pts:
+            return cls(None, np.zeros(0, np.uint8), half)
+        return cls(cKDTree(np.concatenate(pts)), np.concatenate(lab), half)
+
+    def classify(self, xy: np.ndarray, footprint_half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(mask, code)``: points that lie on a painted line, and the line's class code."""
+        if self.tree is None or len(xy) == 0:
+            return np.zeros(len(xy), dtype=bool), np.zeros(len(xy), dtype=np.uint8)
+        bound = float(np.max(np.sqrt(np.maximum(self.half_width.max(), footprint_half) ** 2
+                                     + (SAMPLE_SPACING_M / 2.0) ** 2)))
+        d, i = self.tree.query(xy, k=1, distance_upper_bound=bound)
+        found = np.isfinite(d)
+        code = np.zeros(len(xy), dtype=np.uint8)
+        code[found] = self.label[i[found]]
+        tol = np.sqrt(np.maximum(self.half_width[code], footprint_half) ** 2 + (SAMPLE_SPACING_M / 2.0) ** 2)
+        return found & (d <= tol), code
 
 
 @dataclass
@@ -108,12 +122,10 @@ class MapLayers:
 
     drivable: _Polys
     walkway: _Polys
-    solid: _Lines
-    dashed: _Lines
-    curbs: _Lines
-    borders: _Lines
+    lines: _LineClasses
     crosswalks: list[_Crosswalk]
     dashed_full: list[np.ndarray]  # the dashed lines before cutting (for tests and the bird's-eye view)
+    solid_lines: list[np.ndarray]
 
 
 def _marking_type(rmap: RoadMap, lane, side: str) -> LineType | None:
@@ -173,8 +185,10 @@ def _build(rmap: RoadMap) -> MapLayers:
         axis = axis / max(np.linalg.norm(axis), 1e-9)
         crosswalks.append(_Crosswalk(_Polys.of([c.polygon]), pts[0], axis))
     return MapLayers(
-        drivable=_Polys.of(drivable), walkway=_Polys.of(walk), solid=_Lines.of(solid), dashed=_Lines.of(dashes),
-        curbs=_Lines.of(curbs), borders=_Lines.of(borders), crosswalks=crosswalks, dashed_full=dashed_full,
+        drivable=_Polys.of(drivable), walkway=_Polys.of(walk),
+        lines=_LineClasses.of([(LABEL_BORDER, BORDER_WIDTH_M, borders), (LABEL_CURB, CURB_WIDTH_M, curbs),
+                               (LABEL_DASHED, MARKING_WIDTH_M, dashes), (LABEL_SOLID, MARKING_WIDTH_M, solid)]),
+        crosswalks=crosswalks, dashed_full=dashed_full, solid_lines=solid,
     )
 
 

@@ -19,7 +19,7 @@ from geovla_core.maps import RoadMap
 
 from .camera import Camera, CameraConfig
 from .frames import ego_to_world_points
-from .layers import BORDER_WIDTH_M, CURB_WIDTH_M, MARKING_WIDTH_M, map_layers
+from .layers import LABEL_BORDER, LABEL_CURB, LABEL_DASHED, LABEL_SOLID, map_layers
 
 __all__ = ["Label", "Boxes", "render_front", "PALETTE", "TYPE_COLORS", "TYPE_HEIGHTS"]
 
@@ -27,7 +27,9 @@ __all__ = ["Label", "Boxes", "render_front", "PALETTE", "TYPE_COLORS", "TYPE_HEI
 class Label:
     """Per-pixel class codes of :func:`render_front`'s label image, ordered by drawing priority."""
 
-    SKY, OFFROAD, WALKWAY, ROAD, CROSSWALK, BORDER, CURB, DASHED, SOLID, AGENT = range(10)
+    SKY, OFFROAD, WALKWAY, ROAD, CROSSWALK = range(5)
+    BORDER, CURB, DASHED, SOLID = LABEL_BORDER, LABEL_CURB, LABEL_DASHED, LABEL_SOLID  # 5, 6, 7, 8
+    AGENT = 9
     MARKINGS = (DASHED, SOLID)
 
 
@@ -78,34 +80,58 @@ class Boxes:
         return cls(np.asarray(centers, float).reshape(-1, 2), np.asarray(headings, float).reshape(-1), sizes, colors)
 
 
-def _ray_boxes(rays: np.ndarray, origin: np.ndarray, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Nearest box hit per ray: ``(t, box index, face axis)``; ``t = inf`` where no box is hit."""
-    P = len(rays)
-    if len(boxes.headings) == 0:
-        return np.full(P, np.inf), np.full(P, -1), np.zeros(P, int)
-    c, s = np.cos(boxes.headings), np.sin(boxes.headings)  # (M,)
-    rel = origin[:2][None, :] - boxes.centers  # (M, 2)
-    o = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1],
-                  np.full(len(c), origin[2])], axis=-1)  # (M, 3) origin in box frames
-    d = np.stack([rays[:, None, 0] * c + rays[:, None, 1] * s, -rays[:, None, 0] * s + rays[:, None, 1] * c,
-                  np.broadcast_to(rays[:, None, 2], (P, len(c)))], axis=-1)  # (P, M, 3)
-    half = boxes.sizes[:, :2] / 2.0
-    lo = np.column_stack([-half, np.zeros(len(c))])
-    hi = np.column_stack([half, boxes.sizes[:, 2]])
+def _slab(rays: np.ndarray, origin: np.ndarray, center, heading, size) -> tuple[np.ndarray, np.ndarray]:
+    """Ray parameter of the entry point into one box (inf where missed) and the axis of the face hit."""
+    c, s = np.cos(heading), np.sin(heading)
+    rel = origin[:2] - center
+    o = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], origin[2]])
+    d = np.column_stack([rays[:, 0] * c + rays[:, 1] * s, -rays[:, 0] * s + rays[:, 1] * c, rays[:, 2]])
+    lo = np.array([-size[0] / 2, -size[1] / 2, 0.0])
+    hi = np.array([size[0] / 2, size[1] / 2, size[2]])
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / d
-        t1 = (lo[None] - o[None]) * inv
-        t2 = (hi[None] - o[None]) * inv
+        t1 = (lo - o) / d
+        t2 = (hi - o) / d
     t1 = np.where(np.isnan(t1), -np.inf, t1)
     t2 = np.where(np.isnan(t2), np.inf, t2)
     tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
-    t_near, t_far = tmin.max(axis=2), tmax.min(axis=2)
+    t_near, t_far = tmin.max(axis=1), tmax.min(axis=1)
     hit = (t_near <= t_far) & (t_near > 1e-6)
-    t_hit = np.where(hit, t_near, np.inf)  # (P, M)
-    k = np.argmin(t_hit, axis=1)
-    t_best = t_hit[np.arange(P), k]
-    face = np.argmax(tmin[np.arange(P), k], axis=1)
-    return t_best, np.where(np.isfinite(t_best), k, -1), face
+    return np.where(hit, t_near, np.inf), np.argmax(tmin, axis=1)
+
+
+def _ray_boxes(cam: Camera, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest box hit per ray of the camera's grid: ``(t, box index, face axis)`` (z-buffer).
+
+    Each box is tested only against the rays inside its projected bounding rectangle."""
+    grid = cam.ground_grid
+    h, w = grid.shape
+    P = len(grid.rays)
+    t_best, k_best, face_best = np.full(P, np.inf), np.full(P, -1), np.zeros(P, int)
+    origin = cam.position
+    sx, sy = np.array([-0.5, 0.5, 0.5, -0.5]), np.array([-0.5, -0.5, 0.5, 0.5])
+    for m in range(len(boxes.headings)):
+        (cx, cy), hd, (L, W, H) = boxes.centers[m], boxes.headings[m], boxes.sizes[m]
+        c, s = np.cos(hd), np.sin(hd)
+        fx, fy = sx * L, sy * W
+        corners = np.column_stack([np.tile(cx + c * fx - s * fy, 2), np.tile(cy + s * fx + c * fy, 2),
+                                   np.repeat([0.0, H], 4)])
+        uv, depth, _ = cam.project(corners, scale=cam.config.supersample)
+        if (depth <= 0.05).all() or depth.min() > cam.config.max_range:
+            continue
+        if (depth > 0.05).all():
+            u0, v0 = np.floor(np.clip(uv.min(axis=0), 0, [w, h])).astype(int)
+            u1, v1 = np.ceil(np.clip(uv.max(axis=0), 0, [w, h])).astype(int)
+            if u1 <= u0 or v1 <= v0:
+                continue
+            vv, uu = np.mgrid[v0:v1, u0:u1]
+            idx = (vv * w + uu).ravel()
+        else:  # straddles the image plane: test every ray
+            idx = np.arange(P)
+        t, face = _slab(grid.rays[idx], origin, (cx, cy), hd, (L, W, H))
+        closer = t < t_best[idx]
+        sel = idx[closer]
+        t_best[sel], k_best[sel], face_best[sel] = t[closer], m, face[closer]
+    return t_best, k_best, face_best
 
 
 def render_front(
@@ -152,18 +178,15 @@ def render_front(
                 idx = np.flatnonzero(inside)
                 lab_g[idx[bars]] = Label.CROSSWALK
                 lab_g[idx[~bars]] = Label.ROAD
-        for lines, width, lab in ((layers.borders, BORDER_WIDTH_M, Label.BORDER),
-                                  (layers.curbs, CURB_WIDTH_M, Label.CURB),
-                                  (layers.dashed, MARKING_WIDTH_M, Label.DASHED),
-                                  (layers.solid, MARKING_WIDTH_M, Label.SOLID)):
-            lab_g[lines.near(xy, np.maximum(width / 2.0, 0.5 * foot))] = lab
+        on_line, code = layers.lines.classify(xy, 0.5 * foot)
+        lab_g[on_line] = code[on_line]
     labels[g] = lab_g
     ground_rgb = np.array([PALETTE.get(int(k), (0, 0, 0)) for k in range(10)], dtype=np.float64)[lab_g]
     fog = (np.clip(grid.ground_t[g] / cfg.max_range, 0.0, 1.0) ** 2 * 0.65)[:, None]
     rgb[g] = ground_rgb * (1 - fog) + SKY_HORIZON * fog
 
     if boxes is not None and len(boxes.headings):
-        t_box, k, face = _ray_boxes(grid.rays, cam.position, boxes)
+        t_box, k, face = _ray_boxes(cam, boxes)
         front = t_box < grid.ground_t  # ground_t is inf for sky rays
         if front.any():
             col = boxes.colors[k[front]].astype(np.float64) * _FACE_SHADE[face[front]][:, None]

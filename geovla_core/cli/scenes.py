@@ -1,0 +1,91 @@
+"""``geovla scenes build|show``: build a scene dataset from maps; draw one scene."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("scenes", help="build planning scenes on maps, or show one")
+    sub = p.add_subparsers(dest="scenes_command", metavar="ACTION", required=True)
+
+    b = sub.add_parser("build", help="build a scene dataset (front images + scenes.jsonl + manifest.json)")
+    b.add_argument("--maps", nargs="+", metavar="PATH", help="map files or folders (default: the bundled maps)")
+    b.add_argument("--out", required=True, help="output dataset directory")
+    b.add_argument("--n", type=int, default=2000, help="number of scenes (default 2000)")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--holdout", nargs="*", default=[], metavar="MAP",
+                   help="maps (name, file name or stem) whose scenes get split 'holdout' instead of 'train'")
+    b.add_argument("--workers", type=int, default=1, help="worker processes (the result does not depend on it)")
+    b.add_argument("--no-logged", action="store_true", help="only generated scenes")
+    b.add_argument("--size", default="64x128", metavar="HxW", help="image size (default 64x128)")
+    b.add_argument("--overwrite", action="store_true", help="replace an existing dataset in --out")
+    b.set_defaults(func=run_build)
+
+    s = sub.add_parser("show", help="draw a scene's front image beside a bird's-eye view")
+    s.add_argument("dataset", help="dataset directory")
+    s.add_argument("--index", type=int, default=0)
+    s.add_argument("-o", "--output", default="scene.png")
+    s.set_defaults(func=run_show)
+
+
+def _map_files(paths: list[str] | None):
+    from pathlib import Path
+
+    from ..errors import MapError
+    from ..scenes.build import MAP_SUFFIXES, bundled_map_files
+
+    if not paths:
+        return bundled_map_files()
+    out = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            out += sorted(q for q in p.rglob("*") if q.suffix.lower() in MAP_SUFFIXES)
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise MapError(f"{p}: no such map file or folder")
+    if not out:
+        raise MapError(f"no map files ({', '.join(MAP_SUFFIXES)}) in {', '.join(paths)}")
+    return out
+
+
+def run_build(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from ..errors import ValidationError
+    from ..scenes.build import BuildConfig, build_dataset
+    from ..scenes.camera import CameraConfig
+
+    try:
+        h, w = (int(x) for x in args.size.lower().split("x"))
+    except ValueError:
+        raise ValidationError(f"--size must look like 64x128, got {args.size!r}") from None
+    cfg = BuildConfig(maps=_map_files(args.maps), n=args.n, seed=args.seed, holdout=list(args.holdout),
+                      camera=CameraConfig(height=h, width=w), include_logged=not args.no_logged,
+                      workers=args.workers)
+    t0 = time.perf_counter()
+    with tqdm(total=args.n, unit="scene", desc="scenes") as bar:
+        manifest = build_dataset(cfg, args.out, overwrite=args.overwrite, progress=bar.update)
+    dt = time.perf_counter() - t0
+    c = manifest["counts"]
+    print(f"wrote {manifest['num_scenes']} scenes to {args.out} in {dt:.1f} s ({manifest['num_scenes'] / dt:.1f} scenes/s)")
+    print(f"  kind: {c['kind']}\n  command: {c['command']}\n  scenario: {c['scenario']}\n  split: {c['split']}")
+    if manifest["num_scenes"] < args.n:
+        print(f"  note: {args.n - manifest['num_scenes']} requested scenes could not be generated")
+    return 0
+
+
+def run_show(args: argparse.Namespace) -> int:
+    from ..scenes.bev import draw_scene
+    from ..scenes.dataset import SceneDataset
+
+    ds = SceneDataset(args.dataset)
+    if not 0 <= args.index < len(ds):
+        from ..errors import DatasetError
+
+        raise DatasetError(f"{args.dataset}: index {args.index} out of range (0..{len(ds) - 1})")
+    out = draw_scene(ds.scene(args.index), args.output)
+    print(f"wrote {out}")
+    return 0
