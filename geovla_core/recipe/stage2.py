@@ -1,0 +1,290 @@
+"""Stage 2: planning fine-tuning with the backbone frozen (paper section 3.5, appendix D).
+
+    result = finetune(planner, plan_dataset, config, "runs/stage2")
+
+Only ``planner.decoder`` trains, with its own ``decoder.loss`` (the baseline's imitation objective);
+the backbone is put in eval mode, excluded from the optimiser, and checked to be unchanged at the end.
+Because it is frozen, its hidden states can be computed once and read back from an on-disk cache
+(``cache.enabled=true``, see :mod:`geovla_core.recipe.feature_cache`) instead of every step.
+
+``plan_dataset`` is any sequence whose items are ``(PlanningInput, Trajectory)`` pairs, objects with
+``.input`` and ``.expert`` (a :class:`geovla_core.scenes.SceneDataset` item), or dicts with those keys.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Optional, Sequence
+
+import numpy as np
+import torch
+
+from ..errors import ConfigError, DatasetError, ValidationError
+from ..planner import check_planner, images_to_tensor
+from ..types import PlanningInput, Trajectory, stack_inputs
+from .config import OptimSettings
+from .distributed import pick_device
+from .feature_cache import FeatureCache, build_feature_cache, open_if_valid
+from .lora import FrozenParameterError, fingerprint
+from .optim import autocast, build_optimizer, build_scheduler, clip_gradients
+from .runlog import RunLog
+
+Callback = Callable[[int, dict[str, Any]], None]
+
+
+@dataclass
+class CacheSettings:
+    enabled: bool = False
+    dir: Optional[str] = None  # default: <output_dir>/feature_cache
+    reuse: bool = True  # reuse a complete cache built for the same backbone weights and data
+
+
+@dataclass
+class Stage2Config:
+    seed: int = 0
+    epochs: int = 10
+    max_steps: Optional[int] = None  # optimiser steps; overrides epochs
+    batch_size: int = 16
+    encode_batch_size: int = 32  # backbone forward passes when building the cache
+    device: str = "auto"
+    amp: bool = True  # bfloat16 autocast on GPU only
+    log_every: int = 1
+    progress: bool = True
+    verify_frozen: bool = True
+    save_planner: bool = True  # planner.save_pretrained(<output_dir>/planner) when the planner can save
+    optim: OptimSettings = field(default_factory=lambda: OptimSettings(
+        lr=1e-4, weight_decay=1e-4, betas=[0.9, 0.95], warmup_steps=0, grad_clip=1.0))
+    cache: CacheSettings = field(default_factory=CacheSettings)
+
+    def validate(self) -> "Stage2Config":
+        checks = [(self.epochs >= 1 or self.max_steps, "epochs must be >= 1"),
+                  (self.max_steps is None or self.max_steps >= 1, "max_steps must be >= 1"),
+                  (self.batch_size >= 1, "batch_size must be >= 1"),
+                  (self.encode_batch_size >= 1, "encode_batch_size must be >= 1"),
+                  (self.optim.lr > 0, "optim.lr must be positive"),
+                  (self.optim.grad_accum == 1, "optim.grad_accum is not supported in stage 2 (raise batch_size)")]
+        problems = [msg for ok, msg in checks if not ok]
+        if problems:
+            raise ConfigError("invalid stage-2 config: " + "; ".join(problems))
+        return self
+
+
+def load_stage2_config(source: "str | Path | dict | Stage2Config | None" = None,
+                       overrides: Sequence[str] = ()) -> Stage2Config:
+    """A validated :class:`Stage2Config` from a YAML path, a dict (or OmegaConf node) or a config, plus dotlist overrides."""
+    from omegaconf import DictConfig, OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    where = f"{source}: " if isinstance(source, (str, Path)) else ""
+    try:
+        if isinstance(source, (str, Path)):
+            if not Path(source).is_file():
+                raise ConfigError(f"{source}: config file not found")
+            layers = [OmegaConf.load(source)]
+        elif isinstance(source, Stage2Config):
+            layers = [OmegaConf.structured(source)]
+        elif isinstance(source, (dict, DictConfig)):
+            layers = [OmegaConf.create(source) if isinstance(source, dict) else source]
+        elif source is None:
+            layers = []
+        else:
+            raise ConfigError(f"a stage-2 config must be a path, dict or Stage2Config, got {type(source).__name__}")
+        for item in overrides:
+            if "=" not in item:
+                raise ConfigError(f"override {item!r} must look like key=value (e.g. optim.lr=1e-4)")
+        merged = OmegaConf.merge(OmegaConf.structured(Stage2Config), *layers, OmegaConf.from_dotlist(list(overrides)))
+        cfg = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as exc:
+        key = getattr(exc, "full_key", None)
+        raise ConfigError(f"{where}{'key ' + repr(key) + ': ' if key else ''}{getattr(exc, 'msg', exc)}") from None
+    return cfg.validate()
+
+
+@dataclass
+class Stage2Result:
+    planner: Any
+    history: list[dict[str, Any]]
+    steps: int
+    trainable_parameters: int
+    samples_per_s: float  # training throughput (cache build excluded)
+    cache_bytes: int | None = None  # size of the feature cache on disk, when used
+    cache_build_s: float | None = None
+    planner_dir: Path | None = None
+
+
+# ------------------------------------------------------------------------ data
+def as_plan_sample(item: Any, index: int) -> tuple[PlanningInput, Trajectory]:
+    """One planning sample as ``(PlanningInput, expert Trajectory)``, whatever its container."""
+    if isinstance(item, (tuple, list)) and len(item) == 2:
+        inp, expert = item
+    elif isinstance(item, dict):
+        inp, expert = item.get("input"), item.get("expert", item.get("target"))
+    else:
+        inp, expert = getattr(item, "input", None), getattr(item, "expert", None)
+    if not isinstance(inp, PlanningInput) or not isinstance(expert, Trajectory):
+        raise DatasetError(f"planning sample {index}: expected (PlanningInput, Trajectory) or an item with "
+                           f".input and .expert, got {type(item).__name__}")
+    return inp, expert
+
+
+class _Context:
+    """The small per-sample arrays (history, ego, command, expert) and the prompts, read once."""
+
+    def __init__(self, dataset: Sequence[Any], prompt: Callable[[PlanningInput], str], num_poses: int) -> None:
+        if len(dataset) == 0:
+            raise DatasetError("stage 2 got an empty planning dataset")
+        hist, ego, cmd, target, self.prompts = [], [], [], [], []
+        digest = hashlib.sha256()
+        for i in range(len(dataset)):
+            inp, expert = as_plan_sample(dataset[i], i)
+            if expert.num_poses != num_poses:
+                raise DatasetError(f"planning sample {i}: expert has {expert.num_poses} poses, "
+                                   f"the decoder predicts {num_poses}")
+            p = prompt(inp)
+            digest.update(p.encode())
+            digest.update(hashlib.blake2b(inp.image.tobytes(), digest_size=16).digest())
+            hist.append(inp.history)
+            ego.append(inp.ego_state.as_array())
+            cmd.append(int(inp.command))
+            target.append(expert.poses)
+            self.prompts.append(p)
+        shapes = {h.shape for h in hist}
+        if len(shapes) > 1:
+            raise DatasetError(f"planning samples have different history lengths: {sorted(shapes)}")
+        self.history = torch.from_numpy(np.stack(hist).astype(np.float32))
+        self.ego = torch.from_numpy(np.stack(ego))
+        self.command = torch.tensor(cmd, dtype=torch.long)
+        self.target = torch.from_numpy(np.stack(target).astype(np.float32))
+        self.data_key = digest.hexdigest()
+
+    def __len__(self) -> int:
+        return len(self.prompts)
+
+
+def _encode(planner: Any, dataset: Sequence[Any], ctx: _Context, indices: Sequence[int], device: torch.device):
+    inputs = [as_plan_sample(dataset[i], i)[0] for i in indices]
+    images = images_to_tensor(stack_inputs(inputs)["images"]).to(device)
+    with torch.no_grad():
+        return planner.backbone.encode(images, [ctx.prompts[i] for i in indices])
+
+
+def _backbone_key(fp: dict) -> str:
+    return hashlib.sha256(json.dumps(sorted(fp.items()), default=str).encode()).hexdigest()
+
+
+# ------------------------------------------------------------------------ loop
+def finetune(planner: Any, dataset: Sequence[Any], config: Any = None, output_dir: str | Path = "runs/stage2",
+             *, callbacks: Sequence[Callback] = ()) -> Stage2Result:
+    """Train ``planner.decoder`` with its own loss on ``dataset``; the backbone stays frozen (asserted).
+
+    ``config``: :class:`Stage2Config`, dict or YAML path (``geovla_core/configs/finetune.yaml``).
+    Writes ``metrics.jsonl``, ``stage2_summary.json``, ``feature_cache/`` (if enabled) and ``planner/``.
+    """
+    cfg = config.validate() if isinstance(config, Stage2Config) else load_stage2_config(config)
+    check_planner(planner)
+    out = Path(output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    backbone, decoder = planner.backbone, planner.decoder
+    device = pick_device(cfg.device, 0)
+    backbone.to(device).eval().requires_grad_(False)
+    decoder.to(device).train()
+    backbone_ids = {id(p) for p in backbone.parameters()}
+    shared = [n for n, p in decoder.named_parameters() if id(p) in backbone_ids]
+    if shared:
+        raise FrozenParameterError(f"the decoder shares parameters with the frozen backbone: {', '.join(shared[:3])}")
+    decoder.requires_grad_(True)
+    named = list(decoder.named_parameters())
+    n_trainable = sum(p.numel() for _, p in named)
+    if n_trainable == 0:
+        raise ValidationError(f"decoder {type(decoder).__name__} has no parameters to train")
+    before = fingerprint(backbone, skip_lora=False)
+
+    prompt = getattr(planner, "prompts", None)
+    prompt_one = (lambda x: prompt([x])[0]) if callable(prompt) else \
+        (lambda x: planner.prompt_builder(x.history, x.ego_state, x.command))
+    ctx = _Context(dataset, prompt_one, int(decoder.num_poses))
+    n = len(ctx)
+
+    cache: FeatureCache | None = None
+    cache_build_s = None
+    if cfg.cache.enabled:
+        cache_dir = Path(cfg.cache.dir) if cfg.cache.dir else out / "feature_cache"
+        key = f"{_backbone_key(before)}:{ctx.data_key}"
+        cache = open_if_valid(cache_dir, key) if cfg.cache.reuse else None
+        if cache is None:
+            t0 = time.perf_counter()
+            step = cfg.encode_batch_size
+            spans = [list(range(i, min(n, i + step))) for i in range(0, n, step)]
+            with _progress(cfg.progress, n, "stage 2 cache") as bar:
+                cache = build_feature_cache(cache_dir, ((s, _encode(planner, dataset, ctx, s, device)) for s in spans),
+                                            n, int(backbone.hidden_size), key, on_batch=bar.update)
+            cache_build_s = time.perf_counter() - t0
+
+    per_epoch = math.ceil(n / cfg.batch_size)
+    total = cfg.max_steps or cfg.epochs * per_epoch
+    optimizer = build_optimizer(named, cfg.optim)
+    scheduler = build_scheduler(optimizer, cfg.optim, total)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    log = RunLog(out / "metrics.jsonl", True, False)
+    order: list[int] = []
+    train_time, seen = 0.0, 0
+    with _progress(cfg.progress, total, "stage 2") as bar:
+        for step in range(total):
+            if len(order) < min(cfg.batch_size, n):
+                order += rng.permutation(n).tolist()
+            idx, order = order[: cfg.batch_size], order[cfg.batch_size:]
+            t0 = time.perf_counter()
+            feats = cache.get(idx, device) if cache is not None else _encode(planner, dataset, ctx, idx, device)
+            sel = torch.tensor(idx)
+            with autocast(device, cfg.amp):
+                loss = decoder.loss(feats, ctx.history[sel].to(device), ctx.ego[sel].to(device),
+                                    ctx.command[sel].to(device), ctx.target[sel].to(device))
+            if not torch.isfinite(loss):
+                raise ValidationError(f"stage 2: the decoder loss is {loss.item()} at step {step}")
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            grad_norm = clip_gradients([p for _, p in named], cfg.optim.grad_clip)
+            optimizer.step()
+            scheduler.step()
+            train_time += time.perf_counter() - t0
+            seen += len(idx)
+            loss_value = loss.item()
+            record = {"step": step + 1, "loss": loss_value, "lr": optimizer.param_groups[0]["lr"],
+                      "grad_norm": grad_norm, "samples_per_s": seen / max(train_time, 1e-9)}
+            if (step + 1) % cfg.log_every == 0 or step + 1 == total:
+                log.log(record)
+            for cb in callbacks:
+                cb(step + 1, record)
+            bar.update(1)
+            bar.set_postfix(loss=f"{loss_value:.4f}")
+    log.close()
+    decoder.eval()
+    if cfg.verify_frozen:
+        after = fingerprint(backbone, skip_lora=False)
+        changed = [k for k, v in before.items() if after.get(k) != v]
+        if changed:
+            raise FrozenParameterError(f"backbone weights changed during stage 2: {', '.join(changed[:5])}")
+    planner_dir = None
+    if cfg.save_planner and callable(getattr(planner, "save_pretrained", None)):
+        planner_dir = out / "planner"
+        planner.save_pretrained(planner_dir)
+    result = Stage2Result(planner, log.history, total, n_trainable, seen / max(train_time, 1e-9),
+                          cache.nbytes if cache is not None else None, cache_build_s, planner_dir)
+    summary = {"steps": total, "trainable_parameters": n_trainable, "samples_per_s": result.samples_per_s,
+               "cache_bytes": result.cache_bytes, "cache_build_s": cache_build_s,
+               "planner_dir": str(planner_dir) if planner_dir else None}
+    summary["final_loss"] = log.history[-1]["loss"] if log.history else None
+    (out / "stage2_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return result
+
+
+def _progress(enabled: bool, total: int, desc: str):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, disable=not enabled, desc=desc, dynamic_ncols=True)
