@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+import shapely
 
 from ...maps.model import LineType
 from ...maps.queries import boundary_distances, lane_position, lateral_chain
@@ -115,20 +116,32 @@ class LaneQA(QAGenerator):
         return QAPair(q, a, {"lane_change_left": f["change_left"][0], "lane_change_right": f["change_right"][0]})
 
 
+SHOULDER_TYPES = ("shoulder", "stop", "emergency", "emergency_lane", "hard_shoulder")
+"""Lane types that count as a shoulder (OpenDRIVE ``stop`` is the hard shoulder)."""
+
+
 def _right_edge(scene: QAScene, lane_id: str) -> str:
-    """What bounds the road on the ego's right: a shoulder lane, a curb, or an unmarked road border."""
+    """What bounds the road on the ego's right: a shoulder lane beside the outermost drivable lane, a
+    curb line, or else an unmarked road border. The shoulder may be a non-drivable lane the map does
+    not link as a neighbour, so lanes touching the outer bound beside the ego are looked up too."""
     rmap = scene.road_map
-    lane = rmap.lanes[lane_id]
-    cur, side = lane, "right"
-    for nb_id, own_side in lateral_chain(rmap, lane_id, "right", same_direction_only=False, drivable_only=False):
+    cur, side = rmap.lanes[lane_id], "right"
+    chain = lateral_chain(rmap, lane_id, "right", same_direction_only=False, drivable_only=False)
+    for nb_id, own_side in chain:
         nb = rmap.lanes[nb_id]
-        if not nb.drivable or nb.lane_type in ("shoulder", "border", "parking"):
-            if nb.lane_type == "shoulder":
+        if not nb.drivable:
+            if nb.lane_type in SHOULDER_TYPES:
                 return "shoulder"
             break
         cur, side = nb, own_side
-    line = cur.right.line_type if side == "right" else cur.left.line_type
-    return "curb" if line == LineType.CURB else "road_border"
+    bound = cur.right if side == "right" else cur.left
+    foot = shapely.line_interpolate_point(bound.linestring, shapely.line_locate_point(
+        bound.linestring, shapely.points(np.asarray(scene.pose[:2]))))
+    for other in rmap.lanes_near(shapely.get_coordinates(foot)[0], 0.3):
+        lane = rmap.lanes[other]
+        if other != cur.id and not lane.drivable and lane.lane_type in SHOULDER_TYPES:
+            return "shoulder"
+    return "curb" if bound.line_type == LineType.CURB else "road_border"
 
 
 _EDGE_WORDS = {"curb": "a curb", "shoulder": "a shoulder", "road_border": "an unmarked road edge"}

@@ -1,0 +1,73 @@
+"""Answers on the bundled OpenDRIVE sample maps match what the .xodr files say (read by hand).
+
+Needs the OpenDRIVE map-source plugin (plugins/geovla-plugin-opendrive); skipped without it.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from geovla_core.maps.samples import sample_map
+from geovla_core.plugins import get_registry
+from geovla_core.qa.probe import score_answer
+from geovla_core.qa.scene import QAScene
+
+pytestmark = pytest.mark.skipif("opendrive" not in get_registry("map_source"),
+                                reason="the OpenDRIVE map source plugin is not installed")
+
+
+def scene_on(name: str, lane_id: str, s: float) -> QAScene:
+    from geovla_core.maps import load_map
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rmap = load_map(sample_map(name))
+    lane = rmap.lanes[lane_id]
+    p = lane.point_at(s)
+    return QAScene(f"{name}-{lane_id}", rmap, (float(p[0]), float(p[1]), float(lane.heading_at(s))))
+
+
+def truth(category: str, scene: QAScene) -> dict:
+    gen = get_registry("qa_generator").get(category)
+    out = {}
+    for seed in range(40):
+        pair = gen.generate(scene, np.random.default_rng(seed))
+        assert score_answer(pair.answer, pair.truth)[0] == 1.0
+        out.update(pair.truth)
+    return out
+
+
+def test_e6mini_middle_lane():
+    # road 0, right side: lane -2 (3.65 m, broken mark), -3 (3.5 m, broken), -4 (3.9 m, solid), -5 "stop" (2.85 m)
+    s = scene_on("e6mini.xodr", "0:0:-3", 100.0)
+    lane = truth("lane", s)
+    assert (lane["lane_count"], lane["ego_lane_from_left"], lane["ego_lane_from_right"]) == (3, 2, 2)
+    assert (lane["left_line"], lane["right_line"]) == ("dashed", "dashed")
+    b = truth("boundary", s)
+    assert b["lane_width_m"] == pytest.approx(3.5, abs=0.01)
+    assert b["right_boundary_m"] == pytest.approx(3.5 / 2 + 3.9, abs=0.01)   # to the outer edge of lane -4
+    assert b["left_boundary_m"] == pytest.approx(3.5 / 2 + 3.65, abs=0.01)   # to the inner edge of lane -2
+    assert b["right_edge"] == "shoulder"  # lane -5 is type "stop", the hard shoulder
+
+
+def test_simple_4way_intersection_ahead():
+    # road 0's right lane drives +s into junction 1 (four incoming roads) at s = 100
+    i = truth("intersection", scene_on("simple_4way_intersection.xodr", "0:0:-1", 10.0))
+    assert i["intersection_kind"] == "four_way" and i["intersection_arms"] == 4
+    assert i["intersection_distance_m"] == pytest.approx(90.0, abs=0.5)
+
+
+def test_curve_road_mixed_curves_left():
+    # road 0 is an arc of curvature 0.005 (radius 200 m); its right lane centre lies 1.5 m outside: 201.5 m
+    g = truth("geometry", scene_on("curve_road_mixed.xodr", "0:0:-1", 5.0))
+    assert g["road_shape"] == "left" and g["radius_m"] == pytest.approx(201.5, rel=0.02)
+    assert g["heading_change_deg"] == pytest.approx(np.degrees(50.0 / 201.5), abs=1.0)
+
+
+def test_highway_split_ahead():
+    # road 0: lane -4 opens at s = 50 beside lane -3, so lane -3 splits into two successors
+    t = truth("topology", scene_on("highway_example_with_merge_and_split.xodr", "0:0:-3", 10.0))
+    assert t["split_ahead"] == "yes" and t["successor_count"] == 2
