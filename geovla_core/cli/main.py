@@ -20,6 +20,7 @@ COMMANDS: tuple[str, ...] = (
     "map",
     "qa",
     "scenes",
+    "pretrain",
 )
 
 

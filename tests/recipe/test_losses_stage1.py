@@ -1,0 +1,101 @@
+"""Stage-1 objectives against appendix D written out by hand, and the small pieces around them."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from geovla_core.errors import ConfigError
+from geovla_core.recipe.config import HeadSettings, LossSettings, load_config
+from geovla_core.recipe.heads import ContrastiveHeads
+from geovla_core.recipe.losses import (info_nce, l2_normalize, pretrain_loss, retrieval_accuracy,
+                                       similarity_logits)
+from geovla_core.recipe.optim import warmup_cosine
+
+
+def _appendix_d(z_i, z_t, tau):
+    """L_con written exactly as appendix D's sums."""
+    b = z_i.shape[0]
+    s = [[float(z_i[i] @ z_t[j]) / tau for j in range(b)] for i in range(b)]
+    i2t = -sum(s[i][i] - math.log(sum(math.exp(s[i][j]) for j in range(b))) for i in range(b)) / b
+    t2i = -sum(s[i][i] - math.log(sum(math.exp(s[j][i]) for j in range(b))) for i in range(b)) / b
+    return 0.5 * (i2t + t2i), i2t, t2i
+
+
+def test_info_nce_matches_appendix_d():
+    g = torch.Generator().manual_seed(3)
+    z_i, z_t = l2_normalize(torch.randn(5, 7, generator=g)), l2_normalize(torch.randn(5, 7, generator=g))
+    con, i2t, t2i = info_nce(similarity_logits(z_i, z_t, 1 / 0.07))
+    ref = _appendix_d(z_i.double(), z_t.double(), 0.07)
+    assert con.item() == pytest.approx(ref[0], rel=1e-5)
+    assert i2t.item() == pytest.approx(ref[1], rel=1e-5)
+    assert t2i.item() == pytest.approx(ref[2], rel=1e-5)
+    assert i2t.item() != pytest.approx(t2i.item(), rel=1e-3)  # the two directions really differ
+
+
+def test_info_nce_extremes():
+    eye = torch.eye(6)
+    assert info_nce(similarity_logits(eye, eye, 100.0))[0].item() < 1e-6
+    assert info_nce(torch.zeros(6, 6))[0].item() == pytest.approx(math.log(6))
+    with pytest.raises(ValueError):
+        info_nce(torch.zeros(3, 4))
+
+
+def test_l2_normalize_and_pretrain_loss():
+    z = l2_normalize(torch.tensor([[3.0, 4.0], [0.0, 2.0]]))
+    assert torch.allclose(z.norm(dim=-1), torch.ones(2))
+    assert pretrain_loss(torch.tensor(1.5), torch.tensor(2.0), 0.25).item() == pytest.approx(2.0)
+
+
+def test_retrieval_counts_duplicate_texts_as_correct():
+    texts = ["a", "a", "b"]
+    logits = torch.tensor([[0.0, 1.0, 0.0],  # image 0 picks text 1: the same text -> correct
+                           [0.0, 0.0, 1.0],  # image 1 picks "b" -> wrong
+                           [0.0, 0.0, 1.0]])
+    m = retrieval_accuracy(logits, texts)
+    assert m["i2t_acc"] == pytest.approx(2 / 3)
+    assert m["chance"] == pytest.approx((2 / 3 + 2 / 3 + 1 / 3) / 3)
+
+
+def test_temperature_fixed_or_learned():
+    fixed = ContrastiveHeads(8, 6, HeadSettings(dim=4), LossSettings(tau=0.1))
+    assert fixed.logit_scale().item() == pytest.approx(10.0)
+    assert "log_logit_scale" not in dict(fixed.named_parameters())
+    learned = ContrastiveHeads(8, 6, HeadSettings(dim=4, hidden=5), LossSettings(tau=0.001, learn_tau=True))
+    assert "log_logit_scale" in dict(learned.named_parameters())
+    assert learned.logit_scale().item() == pytest.approx(100.0)  # clamped at max_logit_scale
+    assert learned.g_v(torch.randn(2, 8)).shape == (2, 4) and learned.g_t(torch.randn(2, 6)).shape == (2, 4)
+
+
+def test_warmup_cosine_schedule():
+    f = warmup_cosine(4, 14, min_ratio=0.1)
+    assert f(0) == pytest.approx(0.25) and f(3) == pytest.approx(1.0)
+    assert f(4) == pytest.approx(1.0)
+    assert f(9) == pytest.approx(0.1 + 0.9 * 0.5)
+    assert f(14) == pytest.approx(0.1)
+
+
+def test_config_yaml_dotlist_and_errors(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("optim:\n  lr: 1.0e-3\nlora:\n  rank: 8\n", encoding="utf-8")
+    cfg = load_config(path, ["optim.grad_clip=0.5", "loss.qa_weight=0.2"])
+    assert (cfg.optim.lr, cfg.optim.grad_clip, cfg.lora.rank, cfg.loss.qa_weight) == (1e-3, 0.5, 8, 0.2)
+    assert cfg.lora.alpha == 32.0  # untouched defaults survive
+    with pytest.raises(ConfigError, match="lora.rnak|rnak"):
+        load_config(path, ["lora.rnak=4"])
+    with pytest.raises(ConfigError, match="key=value"):
+        load_config(path, ["optim.lr"])
+    with pytest.raises(ConfigError, match="batch_size"):
+        load_config({"data": {"batch_size": 1}})
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "missing.yaml")
+
+
+def test_shipped_configs_load():
+    from importlib.resources import files
+
+    for name in ("pretrain.yaml", "pretrain_tiny.yaml"):
+        cfg = load_config(str(files("geovla_core") / "configs" / name))
+        assert cfg.lora.rank == 16 and cfg.optim.lr == 5e-4
