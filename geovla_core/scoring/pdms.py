@@ -23,10 +23,10 @@ import numpy as np
 
 from .cache import ReferenceCache, scene_fingerprint
 from .constants import ReferencePlannerConfig
-from .engine import PreparedScene, ProposalMetrics, aggregate, evaluate_proposals, metrics_of_states
+from .engine import PreparedScene, ProposalMetrics, aggregate, metrics_of_states
 from .errors import PredictionError, ScoringError
 from .predictions import as_trajectory
-from .reference_planner import plan_reference
+from .reference_planner import unroll_proposals
 from .results import PDMSResult, SceneScore
 from .scene import ScoringScene
 from .simulation import simulate
@@ -50,19 +50,6 @@ def _reference_from_arrays(a: Mapping[str, np.ndarray]) -> ProposalMetrics:
     return ProposalMetrics(states=a["states"], comfort_terms=a["comfort_terms"].astype(bool),
                            ego_areas=a["ego_areas"].astype(bool), contacts=[[]],
                            **{k: a[k] for k in _REF_FIELDS})
-
-
-def reference_proposal(prepared: PreparedScene, planner: ReferencePlannerConfig) -> np.ndarray:
-    """``(41, 11)`` proposal states of the scene's reference (given, or planned PDM-Closed-like)."""
-    scene = prepared.scene
-    if scene.reference_trajectory is not None:
-        return reference_proposal_states(scene.ego, scene.reference_trajectory)
-
-    def score_fn(proposals: np.ndarray) -> np.ndarray:
-        return aggregate(evaluate_proposals(prepared, proposals)).score
-
-    poses = plan_reference(prepared, score_fn, planner)
-    return reference_proposal_states(scene.ego, poses)
 
 
 def _scene_score(token: str, ref: ProposalMetrics, agent: ProposalMetrics) -> SceneScore:
@@ -92,14 +79,41 @@ class _Job:
     prediction: Any  # raw prediction, or None when missing
 
 
+def _simulate_batch(proposals: list[np.ndarray], inits: list[np.ndarray]) -> list[np.ndarray]:
+    """Simulate proposals of many scenes in one batch; ``proposals[i]`` is ``(b_i, 41, 11)``."""
+    if not proposals:
+        return []
+    sizes = [len(p) for p in proposals]
+    states = simulate(np.concatenate(proposals), np.concatenate([np.repeat(i[None], n, 0) for i, n in zip(inits, sizes)]))
+    return np.split(states, np.cumsum(sizes)[:-1])
+
+
+def _plan_references(prepared: list[PreparedScene], planner: ReferencePlannerConfig) -> list[np.ndarray]:
+    """PDM-Closed-like references for scenes without one: unroll 15 proposals per scene, simulate all
+    scenes' proposals in one batch, keep each scene's best (scored against its own proposals)."""
+    unrolled = [unroll_proposals(p, planner) for p in prepared]
+    simulated = _simulate_batch(unrolled, [p.initial_state for p in prepared])
+    out = []
+    for p, props, states in zip(prepared, unrolled, simulated):
+        best = int(np.argmax(aggregate(metrics_of_states(p, states)).score))
+        out.append(reference_proposal_states(p.scene.ego, props[best][:, :3]))
+    return out
+
+
 def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
                 planner: ReferencePlannerConfig = ReferencePlannerConfig(),
                 memo: dict | None = None) -> list[SceneScore]:
-    """Score a chunk of scenes, simulating all their agent proposals in one batch."""
+    """Score a chunk of scenes; all simulations of a stage run as one batch across the chunk's scenes."""
     cache = ReferenceCache(cache_dir) if cache_dir else None
     memo = {} if memo is None else memo
-    results: list[SceneScore | None] = [None] * len(jobs)
-    pending = []  # (job index, prepared, reference metrics, agent proposal)
+    results: dict[int, SceneScore] = {}
+
+    def fail(k: int, exc: Exception) -> None:
+        reason = str(exc) if isinstance(exc, PredictionError) else f"{type(exc).__name__}: {exc}"
+        results[k] = SceneScore.invalid(jobs[k].scene.token, reason)
+
+    # 1. predictions -> proposal states; prepared scenes and cached references
+    live: dict[int, tuple] = {}  # k -> (fingerprint, prepared, reference metrics or None, agent proposal)
     for k, job in enumerate(jobs):
         token = job.scene.token
         if job.prediction is None:
@@ -107,44 +121,68 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
             continue
         try:
             traj = as_trajectory(job.prediction, where=f"prediction for {token}")
+            proposal = agent_proposal_states(job.scene.ego, traj.poses, traj.interval_s)
             fp = scene_fingerprint(job.scene)
             prepared, ref = memo.get(fp, (None, None))
-            if prepared is None:
-                prepared = PreparedScene.build(job.scene)
+            prepared = prepared or PreparedScene.build(job.scene)
             if ref is None and cache is not None:
                 cached = cache.get(token, fp)
                 ref = _reference_from_arrays(cached) if cached is not None else None
+            live[k] = (fp, prepared, ref, proposal)
+        except Exception as exc:  # noqa: BLE001 - a scene that cannot be scored is counted, never dropped
+            fail(k, exc)
+
+    # 2. reference inputs for scenes without a cached reference (given, or planned in one batch)
+    ref_inputs: dict[int, np.ndarray] = {}
+    to_plan = []
+    for k, (_, prepared, ref, _) in live.items():
+        if ref is not None:
+            continue
+        if prepared.scene.reference_trajectory is not None:
+            ref_inputs[k] = reference_proposal_states(prepared.scene.ego, prepared.scene.reference_trajectory)
+        else:
+            to_plan.append(k)
+    if to_plan:
+        try:
+            for k, inputs in zip(to_plan, _plan_references([live[k][1] for k in to_plan], planner)):
+                ref_inputs[k] = inputs
+        except Exception:  # noqa: BLE001 - retry one by one to pin the failure on its scene
+            for k in to_plan:
+                try:
+                    ref_inputs[k] = _plan_references([live[k][1]], planner)[0]
+                except Exception as exc:  # noqa: BLE001
+                    fail(k, exc)
+                    live.pop(k)
+
+    # 3. one batch: every agent proposal and every reference still to simulate
+    order = list(live)
+    batch = [live[k][3][None] for k in order] + [ref_inputs[k][None] for k in order if k in ref_inputs]
+    inits = [live[k][1].initial_state for k in order] + [live[k][1].initial_state for k in order if k in ref_inputs]
+    try:
+        simulated = _simulate_batch(batch, inits)
+    except Exception as exc:  # noqa: BLE001
+        for k in order:
+            fail(k, ScoringError(f"simulation failed: {type(exc).__name__}: {exc}"))
+        return [results[k] for k in sorted(results)]
+    agent_states = dict(zip(order, simulated[:len(order)]))
+    ref_states = dict(zip([k for k in order if k in ref_inputs], simulated[len(order):]))
+
+    # 4. metrics and aggregation per scene
+    for k in order:
+        fp, prepared, ref, _ = live[k]
+        token = jobs[k].scene.token
+        try:
             if ref is None:
-                inputs = reference_proposal(prepared, planner)
-                ref = metrics_of_states(prepared, simulate(inputs[None], prepared.initial_state))
+                ref = metrics_of_states(prepared, ref_states[k])
                 if cache is not None:
-                    cache.put(token, fp, _reference_to_arrays(ref, inputs))
+                    cache.put(token, fp, _reference_to_arrays(ref, ref_inputs[k]))
             memo[fp] = (prepared, ref)
             while len(memo) > _MEMO_SIZE:  # bounded: drop the oldest prepared scene
                 memo.pop(next(iter(memo)))
-            proposal = agent_proposal_states(job.scene.ego, traj.poses, traj.interval_s)
-            pending.append((k, prepared, ref, proposal))
-        except PredictionError as exc:
-            results[k] = SceneScore.invalid(token, str(exc))
-        except Exception as exc:  # noqa: BLE001 - a scene that cannot be scored is counted, never dropped
-            results[k] = SceneScore.invalid(token, f"{type(exc).__name__}: {exc}")
-    if pending:
-        proposals = np.stack([p[3] for p in pending])
-        inits = np.stack([p[1].initial_state for p in pending])
-        try:
-            simulated = simulate(proposals, inits)
+            results[k] = _scene_score(token, ref, metrics_of_states(prepared, agent_states[k]))
         except Exception as exc:  # noqa: BLE001
-            for k, *_ in pending:
-                results[k] = SceneScore.invalid(jobs[k].scene.token, f"simulation failed: {type(exc).__name__}: {exc}")
-            simulated = None
-        if simulated is not None:
-            for (k, prepared, ref, _), states in zip(pending, simulated):
-                try:
-                    agent = metrics_of_states(prepared, states[None])
-                    results[k] = _scene_score(jobs[k].scene.token, ref, agent)
-                except Exception as exc:  # noqa: BLE001
-                    results[k] = SceneScore.invalid(jobs[k].scene.token, f"{type(exc).__name__}: {exc}")
-    return [r for r in results if r is not None]
+            fail(k, exc)
+    return [results[k] for k in sorted(results)]
 
 
 _WORKER_MEMO: dict = {}

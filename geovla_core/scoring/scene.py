@@ -11,8 +11,10 @@ The on-disk form is the fixture format ``navsim-ref-scene/1`` (see
   vx, vy]`` of the box centre (world-frame velocity) at 0.0 ... 5.0 s, ``null`` where absent;
 * ``reference_trajectory`` (optional): 41 rear-axle states ``[x, y, heading, ...]`` at t0 + k * 0.1 s,
   the stand-in for PDM-Closed's output; without it the built-in reference planner is used;
-* ``agent_trajectory`` (optional): a trajectory to score, e.g. the logged human driver, ``[x, y,
-  heading]`` rows in the ego rear-axle frame at ``agent_interval_s`` (default 0.5 s);
+* ``agent_trajectory`` (optional): a trajectory to score (the fixtures' "proposal 1"), ``[x, y, heading]``
+  rows in the ego rear-axle frame at ``agent_interval_s`` (default 0.5 s);
+* ``expert_trajectory`` (optional): the logged human driver's future, same frame, at
+  ``expert_interval_s`` (default 0.5 s): the ground truth of the open-loop metrics and the "human agent";
 * ``speed_limit_mps`` (optional): the route's speed limit for the reference planner.
 """
 
@@ -86,6 +88,8 @@ class ScoringScene:
     reference_trajectory: np.ndarray | None = None  # (41, >=3) world frame rear axle
     agent_trajectory: np.ndarray | None = None  # (n, 3) ego frame
     agent_interval_s: float = 0.5
+    expert_trajectory: np.ndarray | None = None  # (n, 3) ego frame, logged human driver
+    expert_interval_s: float = 0.5
     speed_limit_mps: float | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
 
@@ -123,6 +127,9 @@ class ScoringScene:
         if self.agent_trajectory is not None:
             out["agent_trajectory"] = self.agent_trajectory.tolist()
             out["agent_interval_s"] = self.agent_interval_s
+        if self.expert_trajectory is not None:
+            out["expert_trajectory"] = self.expert_trajectory.tolist()
+            out["expert_interval_s"] = self.expert_interval_s
         if self.speed_limit_mps is not None:
             out["speed_limit_mps"] = self.speed_limit_mps
         return out
@@ -241,11 +248,16 @@ def scene_from_dict(d: Any, where: str = "scene") -> ScoringScene:
     agent = d.get("agent_trajectory")
     agent_arr = None if agent is None else _array(agent, f"{where}.agent_trajectory", 3)
     interval = _num(d.get("agent_interval_s", 0.5), f"{where}.agent_interval_s")
+    expert = d.get("expert_trajectory")
+    expert_arr = None if expert is None else _array(expert, f"{where}.expert_trajectory", 3)
+    expert_interval = _num(d.get("expert_interval_s", 0.5), f"{where}.expert_interval_s")
+    if interval <= 0 or expert_interval <= 0:
+        raise SceneFormatError(f"{where}: trajectory intervals must be positive")
     speed = d.get("speed_limit_mps")
     speed_v = None if speed is None else _num(speed, f"{where}.speed_limit_mps")
     meta = d.get("meta") or {}
     return ScoringScene(
         token=token, polygons=tuple(polygons), route_lane_ids=tuple(route), centerline=centerline, ego=ego,
         tracks=tracks, reference_trajectory=ref_arr, agent_trajectory=agent_arr, agent_interval_s=interval,
-        speed_limit_mps=speed_v, meta=dict(meta) if isinstance(meta, Mapping) else {},
+        expert_trajectory=expert_arr, expert_interval_s=expert_interval, speed_limit_mps=speed_v, meta=dict(meta) if isinstance(meta, Mapping) else {},
     )

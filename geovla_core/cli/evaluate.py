@@ -1,0 +1,48 @@
+"""``geovla evaluate --scenes PATH --predictions FILE [--scorer pdms] [--csv out.csv]``.
+
+Scores predictions (JSON/JSONL keyed by scene token, see ``docs/predictions-format.md``) on scoring scenes
+(a ``navsim-ref-scene/1`` JSONL file, or a scene dataset directory) and prints the paper's table: NC, DAC,
+TTC, C, EP in percent (two decimals) and PDMS (one decimal), with every invalid scene and its reason.
+``--human`` scores the scenes' logged expert trajectories instead of a predictions file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("evaluate", help="score predictions with the PDM score (NAVSIM v1.1) or open-loop L2")
+    p.add_argument("--scenes", required=True, help="scoring scenes: .jsonl(.gz) file or scene dataset directory")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--predictions", help="predictions file (.json or .jsonl) keyed by scene token")
+    src.add_argument("--human", action="store_true", help="score the scenes' logged expert trajectories")
+    p.add_argument("--scorer", default="pdms", help="registered scorer name (default: pdms; also: openloop)")
+    p.add_argument("--csv", help="write per-scene results to this CSV file")
+    p.add_argument("--workers", type=int, default=1, help="processes for scoring (default 1)")
+    p.add_argument("--cache-dir", help="on-disk cache of the agent-independent work, one per dataset")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..plugins import get_registry
+    from ..scoring import ScoringError, load_predictions, load_scenes
+    from ..scoring.from_scene import human_predictions
+
+    factory = get_registry("scorer").get(args.scorer)
+    scenes = load_scenes(args.scenes)
+    if not scenes:
+        raise ScoringError(f"{args.scenes}: no scenes")
+    predictions = human_predictions(scenes) if args.human else load_predictions(args.predictions)
+    scorer = factory(workers=args.workers, cache_dir=args.cache_dir, progress=len(scenes) > 50)
+    result = scorer.score(scenes, predictions)
+    if args.json:
+        print(json.dumps(result.summary(), indent=2, default=str))
+    else:
+        print(result.table())
+    if args.csv:
+        result.to_csv(args.csv)
+        print(f"per-scene results: {args.csv}")
+    return 0

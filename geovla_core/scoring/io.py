@@ -1,0 +1,45 @@
+"""Loading scoring scenes: a JSONL (or .jsonl.gz) file of ``navsim-ref-scene/1`` objects, or a planning
+scene dataset directory (converted with :mod:`.from_scene`)."""
+
+from __future__ import annotations
+
+import gzip
+import json
+from pathlib import Path
+from typing import Iterator
+
+from .errors import SceneFormatError
+from .scene import ScoringScene, scene_from_dict
+
+
+def iter_scene_file(path: str | Path) -> Iterator[ScoringScene]:
+    """Scenes of a JSONL file; a line may be a scene object or ``{"scene": {...}, ...}`` (the fixtures)."""
+    path = Path(path)
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt", encoding="utf-8") as f:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            where = f"{path}:{n}"
+            try:
+                obj = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise SceneFormatError(f"{where}: invalid JSON ({exc.msg})") from None
+            if isinstance(obj, dict) and isinstance(obj.get("scene"), dict):
+                obj = obj["scene"]
+            yield scene_from_dict(obj, where=where)
+
+
+def load_scenes(path: str | Path) -> list[ScoringScene]:
+    """Scoring scenes from a JSONL file or from a scene dataset directory (``scenes.jsonl`` inside)."""
+    path = Path(path)
+    if path.is_file():
+        return list(iter_scene_file(path))
+    if path.is_dir():
+        direct = sorted(path.glob("*.scoring.jsonl")) + sorted(path.glob("*.scoring.jsonl.gz"))
+        if direct:
+            return [s for f in direct for s in iter_scene_file(f)]
+        from .from_scene import scoring_scenes_from_dataset
+
+        return scoring_scenes_from_dataset(path)
+    raise SceneFormatError(f"{path}: no such scene file or directory")
