@@ -6,4 +6,5 @@ listed by ``geovla plugins``), but needs no entry point and no ``geovla_api`` de
 
 BUILTIN_PLUGINS: tuple[str, ...] = (
     "geovla_core.qa.plugin",
+    "geovla_core.scoring.plugin",
 )

@@ -21,6 +21,7 @@ COMMANDS: tuple[str, ...] = (
     "qa",
     "scenes",
     "pretrain",
+    "evaluate",
 )
 
 
