@@ -101,23 +101,17 @@ def build_dataset(
     records = build_records(samples, kind)
     image_dir = out / IMAGE_DIR
     image_dir.mkdir(parents=True, exist_ok=True)
-    done: set[str] = set()
     by_token = {s.scene.token: s.scene for s in samples}
     bar = progress(total=len(by_token), desc="images", unit="image") if progress is not None else None
     for token, scene in by_token.items():
-        target = image_dir / f"{token}.jpg"
-        if token not in done:
-            _write_image(scene, target)
-            done.add(token)
+        _write_image(scene, image_dir / f"{token}.jpg")
         if bar is not None:
             bar.update(1)
     if bar is not None:
         bar.close()
     write_records(out / RECORDS_FILE, records)
-    counts: dict[str, int] = {}
-    for r in records:
-        counts[r.category] = counts.get(r.category, 0) + 1
-    info = {"kind": kind, "seed": seed, "n": n, "scenes": len(scenes), "images": len(done),
+    counts = {c: sum(1 for r in records if r.category == c) for c in groups}
+    info = {"kind": kind, "seed": seed, "n": n, "scenes": len(scenes), "images": len(by_token),
             "generators": {c: [name for name, _ in g] for c, g in groups.items()}, "counts": counts}
     (out / "build_info.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
-    return BuildResult(out, records, counts, len(done))
+    return BuildResult(out, records, counts, len(by_token))

@@ -71,3 +71,31 @@ def test_highway_split_ahead():
     # road 0: lane -4 opens at s = 50 beside lane -3, so lane -3 splits into two successors
     t = truth("topology", scene_on("highway_example_with_merge_and_split.xodr", "0:0:-3", 10.0))
     assert t["split_ahead"] == "yes" and t["successor_count"] == 2
+
+
+def test_planning_scene_becomes_qa_scene():
+    from geovla_core.qa.sources import qa_scene_from_scene
+    from geovla_core.scenes.scene import AgentTracks, MapRef, Route, Scene
+    from geovla_core.types import EgoState, Trajectory
+
+    ref = MapRef.for_file(sample_map("e6mini.xodr"), "e6mini")
+    base = scene_on("e6mini.xodr", "0:0:-3", 100.0)
+    x, y, h = base.pose
+    poses = np.zeros((51, 2, 3))
+    poses[:, 0] = (x + 20 * np.cos(h), y + 20 * np.sin(h), h)   # a car 20 m ahead in the ego lane
+    poses[:, 1] = (x - 30.0, y, h)
+    valid = np.ones((51, 2), bool)
+    valid[0, 1] = False                                         # not observed at the scene time
+    tracks = AgentTracks(("a", "b"), ("car", "truck"), np.array([[4.5, 1.9], [8.0, 2.5]]), poses,
+                         np.tile([[[5.0 * np.cos(h), 5.0 * np.sin(h)]]], (51, 2, 1)), valid)
+    img = np.zeros((8, 8, 3), np.uint8)
+    scene = Scene("tok", "generated", ref, np.array(base.pose), np.zeros((4, 3)), EgoState((12.0, 0.0), (0.5, 0.0)),
+                  "straight", Trajectory(np.zeros((8, 3))), tracks, Route(("0:0:-3",), np.array([[x, y], [x + 1, y]])),
+                  image=img)
+    qs = qa_scene_from_scene(scene)
+    assert qs.token == "tok" and qs.route == ["0:0:-3"] and qs.speed == 12.0
+    assert [a.id for a in qs.agents] == ["a"] and qs.agents[0].speed == pytest.approx(5.0)
+    assert qs.load_image() is img
+    lead = truth("dyn_lead", qs)
+    assert lead["lead_distance_m"] == pytest.approx(20.0, abs=0.3) and lead["lead_speed_mps"] == pytest.approx(5.0)
+    assert truth("dyn_motion", qs)["ego_motion"] == "accelerating"
