@@ -21,6 +21,8 @@ COMMANDS: tuple[str, ...] = (
     "qa",
     "scenes",
     "pretrain",
+    "finetune",
+    "plan",
     "evaluate",
 )
 

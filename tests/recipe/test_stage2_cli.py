@@ -1,0 +1,98 @@
+"""``geovla finetune`` then ``geovla plan`` on a few generated scenes, with a planner registered in-process."""
+
+from __future__ import annotations
+
+import json
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+from safetensors.torch import load_file, save_file
+
+from geovla_core import VLAPlanner, hookimpl, register_plugin, unregister_plugin
+from geovla_core.cli.main import main
+
+from importlib import util as _u
+
+_spec = _u.spec_from_file_location("_stage2_parts", Path(__file__).with_name("test_stage2.py"))
+_parts = _u.module_from_spec(_spec)
+_spec.loader.exec_module(_parts)
+NAME = "stage2-cli-test"
+
+
+class SavablePlanner(VLAPlanner):
+    def save_pretrained(self, directory):
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        save_file({k: v.contiguous() for k, v in self.state_dict().items()}, str(d / "weights.safetensors"))
+        (d / "geovla_planner.json").write_text(json.dumps({"planner": NAME}))
+
+
+def build(config=None):
+    config = dict(config or {})
+    torch.manual_seed(0)
+    planner = SavablePlanner(_parts.Backbone(), _parts.Decoder())
+    if config.get("pretrained"):
+        planner.load_state_dict(load_file(str(Path(config["pretrained"]) / "weights.safetensors")))
+    return planner
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory):
+    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
+    from geovla_core.scenes.camera import CameraConfig
+
+    out = tmp_path_factory.mktemp("scenes")
+    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
+    build_dataset(BuildConfig(maps=maps, n=6, seed=0, include_logged=False, camera=CameraConfig(height=32, width=64)),
+                  out, overwrite=True)
+    return out
+
+
+@pytest.fixture
+def registered():
+    mod = types.ModuleType("stage2_cli_test_plugin")
+    mod.geovla_register_planners = hookimpl(lambda register: register(NAME, build))
+    name = register_plugin(mod, "stage2_cli_test_plugin")
+    yield
+    unregister_plugin(name)
+
+
+def test_finetune_then_plan_from_the_command_line(scenes, registered, tmp_path, capsys):
+    config = tmp_path / "ft.yaml"
+    config.write_text(f"planner:\n  name: {NAME}\n  config: {{}}\ndata:\n  scenes: null\n  split: train\n"
+                      "finetune:\n  epochs: 3\n  batch_size: 4\n  progress: false\n  cache:\n    enabled: true\n")
+    rc = main(["finetune", str(config), f"data.scenes={scenes}", f"output_dir={tmp_path / 'run'}"])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0 and summary["scenes"] == 6 and summary["steps"] == 6 and summary["cache_bytes"] > 0
+    planner_dir = summary["planner_dir"]
+    assert Path(planner_dir, "geovla_planner.json").is_file()
+
+    assert main(["plan", "--planner", planner_dir, "--scene", str(scenes), "--index", "2"]) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert len(one["trajectory"]["poses"]) == 8 and one["trajectory"]["interval_length"] == 0.5 and one["token"]
+    assert main(["plan", "--planner", planner_dir, "--scene", str(scenes), "--all", "-o", str(tmp_path / "all.json")]) == 0
+    assert len(json.loads((tmp_path / "all.json").read_text())) == 6
+
+    Image.fromarray(np.zeros((32, 64, 3), np.uint8)).save(tmp_path / "front.png")
+    (tmp_path / "in.json").write_text(json.dumps({"image": "front.png", "history": [[0, 0, 0]] * 4,
+                                                  "ego_state": {"velocity": [5, 0]}, "command": "left"}))
+    assert main(["plan", "--planner", planner_dir, "--input", str(tmp_path / "in.json")]) == 0
+    assert len(json.loads(capsys.readouterr().out)["trajectory"]["poses"]) == 8
+
+
+def test_cli_errors_are_one_sentence(tmp_path, capsys, registered):
+    assert main(["plan", "--planner", str(tmp_path), "--input", "x.json"]) == 1
+    assert "geovla_planner.json" in capsys.readouterr().err
+    config = tmp_path / "ft.yaml"
+    config.write_text(f"planner:\n  name: {NAME}\n")
+    assert main(["finetune", str(config)]) == 1
+    assert "data.scenes" in capsys.readouterr().err
+    (tmp_path / "in.json").write_text(json.dumps({"image": "nope.png", "history": [], "ego_state": {}, "command": 0}))
+    (tmp_path / "geovla_planner.json").write_text(json.dumps({"planner": NAME}))
+    save_file({k: v.contiguous() for k, v in build().state_dict().items()}, str(tmp_path / "weights.safetensors"))
+    assert main(["plan", "--planner", str(tmp_path), "--input", str(tmp_path / "in.json")]) == 1
+    assert "field 'image'" in capsys.readouterr().err
