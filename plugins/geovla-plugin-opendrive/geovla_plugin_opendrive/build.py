@@ -9,8 +9,8 @@ the like are kept as non-drivable lanes; ``none``/``border``/``median``/``curb``
 Line types of a lane boundary come from the road mark of that border (``solid``/``solid solid`` ->
 solid, ``broken``/``broken broken``/``botts dots`` -> dashed, mixed ``solid broken`` -> solid (the
 conservative reading), ``curb`` -> curb, ``edge``/``grass`` -> road border, ``none`` -> virtual). An
-unmarked outer border with no drivable lane beyond is a curb when a sidewalk lies beyond it and a
-road border otherwise. When marks change along a section, the one covering most of it is used.
+unmarked outer border with no drivable lane beyond is a curb when a sidewalk (or curb lane) lies
+beyond it, possibly behind border strips, and a road border otherwise. When marks change along a section, the one covering most of it is used.
 
 Roads inside a junction (``junction != -1``) give lanes with ``in_intersection`` and one
 :class:`Intersection` per junction (member lanes, incoming lanes per incoming road; its polygon
@@ -78,6 +78,20 @@ def _connections(root, ctx: Ctx) -> tuple[set[str], list[Connection]]:
             links = tuple((ctx.integer(ll, "from", owner), ctx.integer(ll, "to", owner)) for ll in c.iterfind("laneLink"))
             conns.append(Connection(jid, c.get("id", "?"), ctx.text(c, "incomingRoad", owner), other.strip(), cp, links, c.sourceline))
     return ids, conns
+
+
+def _beyond(sec: SectionRec, lid: int, side: int) -> str | None:
+    """What lies outside lane ``lid``: None if a drivable lane, ``"sidewalk"`` if a sidewalk or curb
+    lane comes (possibly behind border strips) before anything drivable, else ``"none"``."""
+    k = lid + side
+    while k in sec.lanes:
+        kind = sec.lanes[k].lane_type.lower()
+        if sec.lanes[k].drivable:
+            return None if k == lid + side else "none"
+        if kind in ("sidewalk", "curb"):
+            return "sidewalk"
+        k += side
+    return "none"
 
 
 def _line_type(mark: str | None, outer_beyond: str | None) -> LineType:
@@ -170,8 +184,7 @@ def read_opendrive(path: Path, resolution: float = 0.5) -> RoadMap:
                 inner_lane = sec.lanes.get(lid - side)
                 inner_marks = inner_lane.marks if inner_lane is not None else []
                 span = sec.s1 - sec.s0
-                beyond = sec.lanes.get(lid + side)
-                beyond_type = None if (beyond is not None and beyond.drivable) else (beyond.lane_type.lower() if beyond else "none")
+                beyond_type = _beyond(sec, lid, side)
                 lt_out = _line_type(dominant_mark(lane.marks, span), beyond_type)
                 lt_in = _line_type(dominant_mark(inner_marks, span), None)
                 # border with the larger t is the outer one for left lanes, the inner one for right lanes

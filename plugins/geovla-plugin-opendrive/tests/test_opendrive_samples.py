@@ -131,6 +131,9 @@ def test_road_marks_to_line_types() -> None:
     four = load("simple_4way_intersection.xodr")
     assert four.lanes["0:0:-1"].left.line_type is LineType.DASHED  # centre lane mark "broken"
     assert four.lanes["100:0:-1"].left.line_type is LineType.SOLID  # connecting roads: "solid"
+    # fabriksgatan road 0: driving lane 1 (no mark), border strip 2, sidewalk 3 -> the driver's right is a curb
+    fab = load("fabriksgatan.xodr")
+    assert fab.lanes["0:0:1"].right.line_type is LineType.CURB and fab.lanes["0:0:1"].left.line_type is LineType.DASHED
 
 
 def test_neighbours_and_directions() -> None:
