@@ -125,6 +125,8 @@ class QARecord:
         if not isinstance(category, str) or not _CATEGORY_RE.match(category):
             raise DatasetError(f"{where}: field 'category' must be a lower-case name, got {category!r}")
         allowed = set(categories) if categories is not None else set(STATIC_CATEGORIES + DYNAMIC_CATEGORIES)
+        if category not in allowed and categories is None:
+            allowed |= registered_categories()
         if category not in allowed:
             raise DatasetError(f"{where}: unknown category {category!r}; known: {', '.join(sorted(allowed))}")
         _check_image_path(image, where)
@@ -132,6 +134,13 @@ class QARecord:
         truth = _check_truth(obj["truth"], where) if "truth" in obj else {}
         extra = {k: v for k, v in obj.items() if k not in _FIELDS and k != "truth"}
         return cls(rid, image, category, question, answer, truth, extra)
+
+
+def registered_categories() -> set[str]:
+    """Categories of every registered Geo-QA generator (a plugin may add a category of its own)."""
+    from ..plugins import get_registry
+
+    return {c for c in (getattr(e.obj, "category", None) for e in get_registry("qa_generator")) if isinstance(c, str)}
 
 
 def _check_image_path(image: Any, where: str) -> None:

@@ -119,3 +119,29 @@ def test_qapair_validates():
         QAPair("q?", "  ")
     with pytest.raises(DatasetError, match="not finite"):
         QAPair("q?", "a", {"x": float("nan")})
+
+
+def test_category_added_by_a_plugin_is_accepted(tmp_path):
+    from geovla_core import hookimpl
+    from geovla_core.plugins import register_plugin, unregister_plugin
+    from geovla_core.qa.records import QAPair as Pair
+
+    class Weather:
+        category, kind = "weather", "static"
+
+        def generate(self, scene, rng):
+            return Pair("Is it raining?", "No, the road is dry.", {})
+
+    class Plugin:
+        @hookimpl
+        def geovla_register_qa_generators(self, register):
+            register("weather", Weather())
+
+    root = _dataset(tmp_path, [_record(category="weather")])
+    with pytest.raises(DatasetError, match="unknown category 'weather'"):
+        read_records(root)
+    name = register_plugin(Plugin(), "weather-plugin")
+    try:
+        assert read_records(root)[0].category == "weather"
+    finally:
+        unregister_plugin(name)

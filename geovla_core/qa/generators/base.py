@@ -68,7 +68,8 @@ class QAGenerator:
 
     def generate(self, scene: QAScene, rng: np.random.Generator) -> QAPair | None:
         """One question-answer pair about ``scene``, or None. Deterministic for ``rng``'s state."""
-        facts = scene.memo(f"qa:{self.category}", lambda: self.facts(scene))
+        key = f"qa:{type(self).__module__}.{type(self).__qualname__}"
+        facts = scene.memo(key, lambda: self.facts(scene))
         if facts is None:
             return None
         order = rng.permutation(len(self.variants))
