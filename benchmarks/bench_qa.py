@@ -7,6 +7,7 @@ scene dataset is used instead. Reported: sampling + answering (``qa``) and the f
 JPEG images written (``build``).
 
     python benchmarks/bench_qa.py [--n 1000] [--scenes-per-map 60] [--scenes DIR]
+    python benchmarks/bench_qa.py --probe QA_DIR   # probe sanity: own answers vs shuffled answers
 """
 
 from __future__ import annotations
@@ -49,13 +50,45 @@ def pose_scenes(per_map: int, seed: int):
     return scenes
 
 
+def probe_check(path: str, seed: int) -> None:
+    """Probe scores of a dataset's own answers, of all answers shuffled, and shuffled within categories."""
+    from geovla_core.qa.probe import probe
+    from geovla_core.qa.records import read_records
+
+    recs = read_records(path, check_images=False)
+    rng = np.random.default_rng(seed)
+    own = {r.id: r.answer for r in recs}
+    perm = rng.permutation(len(recs))
+    shuffled = {r.id: recs[int(j)].answer for r, j in zip(recs, perm)}
+    within: dict[str, str] = {}
+    by_cat: dict[str, list] = {}
+    for r in recs:
+        by_cat.setdefault(r.category, []).append(r)
+    for group in by_cat.values():
+        for r, j in zip(group, rng.permutation(len(group))):
+            within[r.id] = group[int(j)].answer
+    t0 = time.perf_counter()
+    results = {name: probe(recs, ans) for name, ans in (("own", own), ("shuffled", shuffled), ("within-cat", within))}
+    dt = time.perf_counter() - t0
+    cats = list(results["own"].per_category)
+    print(f"{'answers':<12}" + "".join(f"{c:>13}" for c in cats) + f"{'static':>9}{'dynamic':>9}")
+    for name, res in results.items():
+        avg = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
+        print(f"{name:<12}" + "".join(f"{res.per_category[c]:13.1f}" for c in cats) + f"{avg(res.static):>9}{avg(res.dynamic):>9}")
+    print(f"probe speed: {3 * len(recs) / dt:.0f} answers/s")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--scenes-per-map", type=int, default=60)
     ap.add_argument("--scenes", default=None, help="planning-scene dataset directory instead of sampled poses")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--probe", default=None, help="a Geo-QA directory: report own-vs-shuffled probe scores instead")
     args = ap.parse_args()
+    if args.probe:
+        probe_check(args.probe, args.seed)
+        return
 
     from geovla_core.plugins import get_registry
     from geovla_core.qa.build import build_dataset, select_generators
