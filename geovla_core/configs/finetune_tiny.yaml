@@ -4,8 +4,9 @@ geo: false
 planner:
   name: recogdrive
   config:
-    backbone: llava
-    backbone_path: null
+    backbone: llava        # or a Phi* directory written by geovla pretrain (<output>/merged)
+    backbone_config:
+      tiny: {seed: 0}      # a tiny random LLaVA-style backbone (geovla-adapter-hf)
     d_model: 64
     num_layers: 4
     num_heads: 4

@@ -1,0 +1,116 @@
+"""Planner inference latency, Geo-VLA vs baseline, and stage-2 throughput with and without the feature cache.
+
+The paper's claim is that Geo-VLA adds no inference cost: Phi* is the baseline backbone with LoRA merged
+into its weights and the decoder is the baseline's. For each planner (dynvla, recogdrive) we build the
+baseline on a tiny LLaVA-style backbone and the Geo-VLA version on the same backbone after stage 1
+(a few steps on synthetic Geo-QA), with the same decoder sizes and weights, and time ``plan()`` on the
+same inputs in one process, interleaving the two so that machine load affects both alike.
+
+Stage 2: samples/s of ``finetune`` recomputing the frozen backbone every step versus reading the fp16
+memory-mapped cache, and the cache's size and build time.
+
+    python benchmarks/bench_planners.py [--calls 40] [--samples 64] [--epochs 3] [--threads 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def planning_samples(n: int, seed: int = 0, shape=(64, 128)):
+    from geovla_core import Command, EgoState, PlanningInput, Trajectory
+
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        cmd = Command(int(rng.integers(0, 3)))
+        v = float(rng.uniform(2, 12))
+        t = np.arange(1, 9) * 0.5
+        yaw = (1 - int(cmd)) * 0.2 * t
+        poses = np.stack([v * t, v * t * np.sin(yaw) * 0.5, yaw], 1)
+        hist = np.stack([v * np.arange(-3, 1) * 0.5, np.zeros(4), np.zeros(4)], 1)
+        img = rng.integers(0, 255, (*shape, 3)).astype(np.uint8)
+        out.append((PlanningInput(img, hist, EgoState((v, 0.0)), cmd), Trajectory(poses)))
+    return out
+
+
+def time_plans(planners: dict, inputs, calls: int) -> dict[str, list[float]]:
+    times = {name: [] for name in planners}
+    for p in planners.values():  # warm-up
+        p.plan(inputs[0])
+    for i in range(calls):
+        x = inputs[i % len(inputs)]
+        order = list(planners.items()) if i % 2 == 0 else list(planners.items())[::-1]
+        for name, p in order:
+            t0 = time.perf_counter()
+            p.plan(x)
+            times[name].append(time.perf_counter() - t0)
+    return times
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=40)
+    ap.add_argument("--samples", type=int, default=64)
+    ap.add_argument("--epochs", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from geovla_core import get_registry
+    from geovla_core.recipe.stage1 import pretrain
+    from geovla_core.recipe.stage2 import finetune
+    from geovla_core.recipe.synthetic import make_synthetic_geoqa
+
+    work = Path(tempfile.mkdtemp(prefix="bench_planners_"))
+    base = get_registry("backbone").get("llava")({"tiny": {"seed": 0}})
+    print(f"backbone: tiny llava, hidden {base.hidden_size}, "
+          f"{sum(p.numel() for p in base.parameters()) / 1e6:.2f} M parameters, {args.threads} thread(s)")
+    t0 = time.perf_counter()
+    stage1 = pretrain(copy.deepcopy(base), make_synthetic_geoqa(32, 0), {
+        "max_steps": 5, "device": "cpu", "progress": False, "tensorboard": False, "checkpoint_every": 0,
+        "save_adapter": False, "save_merged": False, "data": {"batch_size": 8, "eval_size": 8}}, work / "stage1")
+    phi_star = stage1.backbone
+    print(f"stage 1 (5 steps, LoRA merged): {time.perf_counter() - t0:.1f} s")
+
+    data = planning_samples(args.samples)
+    inputs = [s[0] for s in data]
+    sizes = {"dynvla": dict(d_model=128, num_layers=2, num_heads=4, ffn_dim=512),
+             "recogdrive": dict(d_model=128, num_layers=4, num_heads=4)}
+    print("\ninference latency of plan() (one input), median over calls")
+    print(f"{'planner':<12}{'baseline ms':>13}{'geo-vla ms':>12}{'ratio':>8}")
+    for name, size in sizes.items():
+        factory = get_registry("planner").get(name)
+        torch.manual_seed(0)
+        baseline = factory({"backbone": base, **size})
+        geo = factory({"backbone": phi_star, **size})
+        geo.decoder.load_state_dict(baseline.decoder.state_dict())  # same decoder weights and sizes
+        times = time_plans({"baseline": baseline, "geo": geo}, inputs, args.calls)
+        b, g = statistics.median(times["baseline"]) * 1e3, statistics.median(times["geo"]) * 1e3
+        print(f"{name:<12}{b:>13.2f}{g:>12.2f}{g / b:>8.3f}")
+
+    print(f"\nstage 2 throughput ({args.samples} samples, {args.epochs} epochs, batch 16, recogdrive decoder)")
+    print(f"{'mode':<14}{'train samples/s':>16}{'cache build s':>15}{'cache MB':>10}{'end-to-end s':>14}")
+    for cached in (False, True):
+        torch.manual_seed(0)
+        planner = get_registry("planner").get("recogdrive")({"backbone": phi_star, **sizes["recogdrive"]})
+        t0 = time.perf_counter()
+        res = finetune(planner, data, {"epochs": args.epochs, "batch_size": 16, "progress": False, "device": "cpu",
+                                       "save_planner": False, "cache": {"enabled": cached, "reuse": False}},
+                       work / f"stage2_{cached}")
+        wall = time.perf_counter() - t0
+        build = f"{res.cache_build_s:.2f}" if res.cache_build_s is not None else "-"
+        size = f"{res.cache_bytes / 1e6:.2f}" if res.cache_bytes else "-"
+        print(f"{'feature cache' if cached else 'recompute':<14}{res.samples_per_s:>16.1f}{build:>15}{size:>10}{wall:>14.1f}")
+
+
+if __name__ == "__main__":
+    main()
