@@ -26,7 +26,7 @@ from shapely.geometry import Polygon
 
 from geovla_core.maps import Area, Crosswalk, Lane, LaneBoundary, LineType, RoadBoundary
 
-__all__ = ["line_type", "lane_id", "build_lanes", "build_areas", "build_boundaries"]
+__all__ = ["build_areas", "build_boundaries", "build_lanes", "lane_id", "line_type"]
 
 _BORDER_TYPES = {"road_border", "wall", "fence", "guard_rail", "keepout"}
 _BOUNDARY_LINESTRINGS = {"road_border": LineType.ROAD_BORDER, "curbstone": LineType.CURB,

@@ -53,7 +53,12 @@ def _load_checked(path: Path, origin, location: str, participant: str, summary) 
     from lanelet2.projection import UtmProjector
 
     from geovla_core.maps.errors import where as _where
-    from geovla_plugin_lanelet2.convert import build_areas, build_boundaries, build_lanes, make_lanes
+    from geovla_plugin_lanelet2.convert import (
+        build_areas,
+        build_boundaries,
+        build_lanes,
+        make_lanes,
+    )
     from geovla_plugin_lanelet2.intersections import find_intersections
 
     def where(element: str) -> str:

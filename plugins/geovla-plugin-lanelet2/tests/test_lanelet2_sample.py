@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
+from geovla_plugin_lanelet2 import Lanelet2Source
 
 from geovla_core.maps import LineType, MapWarning, RoadMap
-from geovla_plugin_lanelet2 import Lanelet2Source
 
 DATA = Path(__file__).parent / "data"
 OSM = DATA / "mapping_example.osm"

@@ -12,13 +12,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from geovla_plugin_lanelet2 import Lanelet2Source
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from geovla_core.errors import MapError
 from geovla_core.maps import LineType, MapWarning, RoadMap, load_map
-from geovla_core.maps.queries import boundary_distances, boundary_line_types, ego_lane, lane_position
-from geovla_plugin_lanelet2 import Lanelet2Source
+from geovla_core.maps.queries import (
+    boundary_distances,
+    boundary_line_types,
+    ego_lane,
+    lane_position,
+)
 
 _spec = importlib.util.spec_from_file_location("_l2_osm_builder", Path(__file__).with_name("_osm_builder.py"))
 builder = importlib.util.module_from_spec(_spec)

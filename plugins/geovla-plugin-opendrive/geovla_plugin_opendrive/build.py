@@ -25,12 +25,33 @@ from pathlib import Path
 import numpy as np
 
 from geovla_core.errors import MapError
-from geovla_core.maps import Intersection, Lane, LaneBoundary, LineType, MapWarning, RoadMap
+from geovla_core.maps import (
+    Intersection,
+    Lane,
+    LaneBoundary,
+    LineType,
+    MapWarning,
+    RoadMap,
+)
 from geovla_plugin_opendrive._xml import Ctx, parse_root
-from geovla_plugin_opendrive.roads import KEPT_TYPES, RoadRec, SectionRec, dominant_mark, read_road, sample_section
-from geovla_plugin_opendrive.topology import Connection, check_references, collect_contacts, forward, lateral_neighbours, orient
+from geovla_plugin_opendrive.roads import (
+    KEPT_TYPES,
+    RoadRec,
+    SectionRec,
+    dominant_mark,
+    read_road,
+    sample_section,
+)
+from geovla_plugin_opendrive.topology import (
+    Connection,
+    check_references,
+    collect_contacts,
+    forward,
+    lateral_neighbours,
+    orient,
+)
 
-__all__ = ["read_opendrive", "lane_key"]
+__all__ = ["lane_key", "read_opendrive"]
 
 _MARKS = {
     "solid": LineType.SOLID,

@@ -23,7 +23,7 @@ from lxml import etree
 from geovla_core.errors import MapError
 from geovla_plugin_opendrive._xml import Ctx
 
-__all__ = ["Segment", "ReferenceLine", "read_plan_view"]
+__all__ = ["ReferenceLine", "Segment", "read_plan_view"]
 
 _FINE_STEP = 0.02  # m, integration / inversion grid for the numeric geometry kinds
 

@@ -20,7 +20,7 @@ from geovla_core.errors import MapError
 from geovla_plugin_opendrive._xml import Ctx
 from geovla_plugin_opendrive.planview import ReferenceLine, read_plan_view
 
-__all__ = ["Link", "LaneRec", "SectionRec", "RoadRec", "SectionGeometry", "read_road", "sample_section"]
+__all__ = ["LaneRec", "Link", "RoadRec", "SectionGeometry", "SectionRec", "read_road", "sample_section"]
 
 #: lane types that cars drive on; everything else (sidewalk, shoulder, border, ...) is not drivable
 DRIVABLE_TYPES = frozenset(

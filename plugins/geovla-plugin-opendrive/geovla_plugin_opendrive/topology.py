@@ -18,7 +18,7 @@ from geovla_core.errors import MapError
 from geovla_plugin_opendrive._xml import Ctx
 from geovla_plugin_opendrive.roads import RoadRec
 
-__all__ = ["End", "Connection", "forward", "collect_contacts", "orient", "lateral_neighbours", "check_references"]
+__all__ = ["Connection", "End", "check_references", "collect_contacts", "forward", "lateral_neighbours", "orient"]
 
 End = tuple[str, int, int, str]  # (road id, section index, lane id, "start" | "end")
 

@@ -11,12 +11,12 @@ import warnings
 from pathlib import Path
 
 import pytest
+from geovla_plugin_opendrive import read_opendrive
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from geovla_core.errors import MapError
 from geovla_core.maps import MapWarning, RoadMap
-from geovla_plugin_opendrive import read_opendrive
 
 DATA = Path(__file__).parent / "data"
 ROAD = """<road id="{rid}" junction="-1" length="30">{link}

@@ -7,14 +7,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lxml import etree
-
-from geovla_core.maps import LineType, RoadMap
-from geovla_core.maps.junctions import count_arms, junction_kind, merges_and_splits_ahead, next_intersection
-from geovla_core.maps.shape import road_shape_ahead
 from geovla_plugin_opendrive import OpenDriveSource, read_opendrive
 from geovla_plugin_opendrive._xml import Ctx
 from geovla_plugin_opendrive.roads import read_road
+from lxml import etree
+
+from geovla_core.maps import LineType, RoadMap
+from geovla_core.maps.junctions import (
+    count_arms,
+    junction_kind,
+    merges_and_splits_ahead,
+    next_intersection,
+)
+from geovla_core.maps.shape import road_shape_ahead
 
 DATA = Path(__file__).parent / "data"
 FILES = sorted(DATA.glob("*.xodr"))

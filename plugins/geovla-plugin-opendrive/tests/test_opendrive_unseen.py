@@ -10,19 +10,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from geovla_plugin_opendrive import read_opendrive
 from scipy.integrate import quad
 
 from geovla_core.maps import LineType
 from geovla_core.maps.queries import boundary_line_types, ego_lane, lane_position
 from geovla_core.maps.shape import road_shape_ahead
-from geovla_plugin_opendrive import read_opendrive
 
 K = 0.02  # curvature at the end of the spiral and of the arc
 
 
 def _road10_end() -> tuple[float, float, float]:
     """End pose of road 10: 50 m line, 30 m clothoid 0 -> K, 40 m arc K, from (0, 0) heading 0."""
-    th = lambda s: 0.5 * K / 30.0 * s * s  # noqa: E731
+    th = lambda s: 0.5 * K / 30.0 * s * s
     x = 50.0 + quad(lambda s: math.cos(th(s)), 0, 30)[0]
     y = quad(lambda s: math.sin(th(s)), 0, 30)[0]
     h = th(30.0)
