@@ -131,3 +131,21 @@ def substring(points: np.ndarray, s0: float, s1: float, cum: np.ndarray | None =
     inner = (cum > s0) & (cum < s1)
     ends = interpolate(points, np.array([s0, s1]), cum)
     return np.vstack([ends[:1], points[inner], ends[1:]])
+
+
+def project_point(points: np.ndarray, xy: np.ndarray, cum: np.ndarray | None = None) -> tuple[float, float, float, int]:
+    """Closest point of a polyline to the point ``xy``: ``(s, distance, lateral, segment)`` where ``s``
+    is its arc length, ``lateral`` the signed distance (+ left of the polyline's direction) and
+    ``segment`` the index of the segment it lies on. Plain numpy, O(N), no shapely call overhead."""
+    cum = arc_lengths(points) if cum is None else cum
+    a = points[:-1]
+    d = points[1:] - a
+    l2 = np.einsum("ij,ij->i", d, d)
+    rel = np.asarray(xy, dtype=np.float64) - a
+    t = np.clip(np.einsum("ij,ij->i", rel, d) / np.where(l2 > 0, l2, 1.0), 0.0, 1.0)
+    off = rel - t[:, None] * d
+    dist2 = np.einsum("ij,ij->i", off, off)
+    i = int(np.argmin(dist2))
+    dist = float(np.sqrt(dist2[i]))
+    cross = d[i, 0] * rel[i, 1] - d[i, 1] * rel[i, 0]
+    return float(cum[i] + t[i] * np.sqrt(l2[i])), dist, dist if cross >= 0 else -dist, i

@@ -23,7 +23,7 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from geovla_core.maps.geometry import arc_lengths, as_polyline, drop_duplicate_points, heading_at, interpolate
+from geovla_core.maps.geometry import arc_lengths, as_polyline, drop_duplicate_points, interpolate, project_point, segment_headings
 
 __all__ = [
     "LineType",
@@ -79,8 +79,16 @@ class LaneBoundary:
         return LineString(self.points)
 
     @cached_property
+    def arc(self) -> np.ndarray:
+        return arc_lengths(self.points)
+
+    @property
     def length(self) -> float:
-        return float(arc_lengths(self.points)[-1])
+        return float(self.arc[-1])
+
+    def distance_to(self, xy: np.ndarray) -> float:
+        """Distance from the point ``xy`` to this boundary line."""
+        return project_point(self.points, xy, self.arc)[1]
 
 
 @dataclass(eq=False)
@@ -154,18 +162,36 @@ class Lane:
         """Centerline point(s) at arc length ``s``."""
         return interpolate(self.centerline, s, self.arc)
 
-    def heading_at(self, s: np.ndarray | float) -> np.ndarray:
-        """Centerline heading (rad) at arc length ``s``."""
-        return heading_at(self.centerline, s, self.arc)
+    @cached_property
+    def segment_headings(self) -> np.ndarray:
+        """Heading (rad) of each centerline segment."""
+        return segment_headings(self.centerline)
+
+    def heading_at(self, s: np.ndarray | float) -> np.ndarray | float:
+        """Centerline heading (rad) at arc length ``s`` (that of the segment containing it)."""
+        s_arr = np.atleast_1d(np.asarray(s, dtype=np.float64))
+        idx = np.clip(np.searchsorted(self.arc, s_arr, side="right") - 1, 0, len(self.centerline) - 2)
+        h = self.segment_headings[idx]
+        return float(h[0]) if np.ndim(s) == 0 else h
+
+    def locate(self, xy: np.ndarray) -> tuple[float, float, float]:
+        """``(s, lateral_offset, heading)`` of the point ``xy`` (2,) against the centerline, in one
+        numpy pass: arc length of the closest point, signed offset (+ left), and that segment's heading."""
+        s, _, lat, seg = project_point(self.centerline, xy, self.arc)
+        return s, lat, float(self.segment_headings[seg])
 
     def project(self, xy: np.ndarray) -> np.ndarray | float:
         """Arc length of the closest centerline point to ``xy`` ((2,) or (M, 2))."""
-        pts = shapely.points(np.asarray(xy, dtype=np.float64))
-        return shapely.line_locate_point(self.linestring, pts)
+        xy = np.asarray(xy, dtype=np.float64)
+        if xy.ndim == 1:
+            return project_point(self.centerline, xy, self.arc)[0]
+        return shapely.line_locate_point(self.linestring, shapely.points(xy))
 
     def lateral_offset(self, xy: np.ndarray) -> np.ndarray | float:
         """Signed distance of ``xy`` from the centerline, positive to the left of the driving direction."""
         xy = np.asarray(xy, dtype=np.float64)
+        if xy.ndim == 1:
+            return project_point(self.centerline, xy, self.arc)[2]
         s = self.project(xy)
         foot = self.point_at(s)
         h = self.heading_at(s)

@@ -31,6 +31,9 @@ __all__ = [
     "lateral_chain",
 ]
 
+MAX_LANE_WIDTH = 12.0
+"""Widest lane assumed when searching the spatial index around a point (m)."""
+
 MAX_HEADING_ERROR = np.deg2rad(60.0)
 """A lane is the ego's only if its direction is within this angle of the ego heading."""
 
@@ -51,31 +54,32 @@ def ego_lane(rmap: "RoadMap", pose: Pose, *, max_distance: float = 3.0,
              max_heading_error: float = MAX_HEADING_ERROR) -> LaneMatch | None:
     """The drivable lane the ego at ``pose`` is driving in, or None when off-road / wrong-way.
 
-    Candidates are the drivable lanes whose polygon is within ``max_distance`` of the ego point and
+    Candidates are the drivable lanes that contain the ego point or whose centerline is within
+    ``max_distance`` plus half the lane's mean width of it, and
     whose direction at the ego's projection is within ``max_heading_error`` of its heading. Lanes
     containing the point win over nearby ones; among those the smallest heading error wins (this
     separates overlapping turn lanes in a junction), then the smallest lateral offset.
     """
     if not rmap.lanes:
         return None
-    xy = np.array(pose[:2], dtype=np.float64)
-    pt = shapely.points(xy)
-    idx = rmap.tree.query(pt, predicate="dwithin", distance=max_distance)
+    x, y = float(pose[0]), float(pose[1])
+    near = rmap.locate_near((x, y), max_distance + 0.5 * MAX_LANE_WIDTH)
+    if len(near["lane"]) == 0:
+        return None
+    err = np.asarray(wrap_angle(float(pose[2]) - near["heading"]))
+    inside = shapely.intersects_xy(rmap._lane_polygons[near["lane"]], x, y)
     best: tuple | None = None
-    for i in idx:
+    for k, i in enumerate(near["lane"]):
         lane = rmap.lanes[rmap.lane_ids[i]]
-        if not lane.drivable:
+        if not lane.drivable or abs(err[k]) > max_heading_error:
             continue
-        s = float(lane.project(xy))
-        err = float(wrap_angle(pose[2] - float(lane.heading_at(s))))
-        if abs(err) > max_heading_error:
+        off = float(near["lateral"][k])
+        if not inside[k] and abs(off) - 0.5 * lane.width > max_distance:
             continue
-        inside = bool(lane.polygon.covers(pt))
-        off = float(lane.lateral_offset(xy))
         # rank: inside first, then heading error in 5-degree bins, then |offset|
-        key = (not inside, round(abs(err) / np.deg2rad(5.0)), abs(off), lane.id)
+        key = (not inside[k], round(abs(err[k]) / np.deg2rad(5.0)), abs(off), lane.id)
         if best is None or key < best[0]:
-            best = (key, LaneMatch(lane.id, s, off, err, inside))
+            best = (key, LaneMatch(lane.id, float(near["s"][k]), off, float(err[k]), bool(inside[k])))
     return None if best is None else best[1]
 
 
@@ -144,8 +148,8 @@ class BoundaryDistances:
     lane_width: float
 
 
-def _outer_bound(lane: Lane, own_side: str) -> shapely.LineString:
-    return lane.left.linestring if own_side == "left" else lane.right.linestring
+def _outer_bound(lane: Lane, own_side: str):
+    return lane.left if own_side == "left" else lane.right
 
 
 def boundary_distances(rmap: "RoadMap", pose: Pose, match: LaneMatch | None = None) -> BoundaryDistances | None:
@@ -154,15 +158,15 @@ def boundary_distances(rmap: "RoadMap", pose: Pose, match: LaneMatch | None = No
     if match is None:
         return None
     lane = rmap.lanes[match.lane_id]
-    pt = shapely.points(np.asarray(pose[:2], dtype=np.float64))
+    xy = np.asarray(pose[:2], dtype=np.float64)
     edges = []
     for side in ("left", "right"):
         chain = lateral_chain(rmap, lane.id, side, same_direction_only=False)
         outer = _outer_bound(rmap.lanes[chain[-1][0]], chain[-1][1]) if chain else _outer_bound(lane, side)
-        edges.append(float(shapely.distance(pt, outer)))
+        edges.append(outer.distance_to(xy))
     return BoundaryDistances(
-        to_left_lane_boundary=float(shapely.distance(pt, lane.left.linestring)),
-        to_right_lane_boundary=float(shapely.distance(pt, lane.right.linestring)),
+        to_left_lane_boundary=lane.left.distance_to(xy),
+        to_right_lane_boundary=lane.right.distance_to(xy),
         to_left_road_edge=edges[0],
         to_right_road_edge=edges[1],
         lane_width=float(lane.width_at(match.s)),

@@ -128,7 +128,9 @@ class RoadMap:
 
     @cached_property
     def _lane_polygons(self) -> np.ndarray:
-        return np.array([self.lanes[i].polygon for i in self.lane_ids], dtype=object)
+        polys = np.array([self.lanes[i].polygon for i in self.lane_ids], dtype=object)
+        shapely.prepare(polys)  # fast point-in-lane tests (intersects_xy) on long lanes
+        return polys
 
     @cached_property
     def tree(self) -> STRtree:
@@ -139,6 +141,49 @@ class RoadMap:
     def centerline_tree(self) -> STRtree:
         """STRtree over lane centerlines (for nearest-lane look-ups off the road)."""
         return STRtree(np.array([self.lanes[i].linestring for i in self.lane_ids], dtype=object))
+
+    @cached_property
+    def _segments(self) -> dict[str, Any]:
+        """Every centerline segment of every lane in flat arrays, with an STRtree over them, so a
+        point query touches only the few segments nearby (long lanes have thousands)."""
+        a, d, lane, s0, head = [], [], [], [], []
+        for k, lid in enumerate(self.lane_ids):
+            c = self.lanes[lid].centerline
+            a.append(c[:-1])
+            d.append(np.diff(c, axis=0))
+            lane.append(np.full(len(c) - 1, k))
+            s0.append(self.lanes[lid].arc[:-1])
+            head.append(self.lanes[lid].segment_headings)
+        a_arr, d_arr = np.concatenate(a), np.concatenate(d)
+        lines = shapely.linestrings(np.stack([a_arr, a_arr + d_arr], axis=1))
+        return {"a": a_arr, "d": d_arr, "l2": np.einsum("ij,ij->i", d_arr, d_arr), "lane": np.concatenate(lane),
+                "s0": np.concatenate(s0), "heading": np.concatenate(head), "tree": STRtree(lines)}
+
+    def locate_near(self, xy: np.ndarray | tuple[float, float], radius: float) -> dict[str, np.ndarray]:
+        """Lanes whose centerline passes within about ``radius`` of ``xy`` (a square search), each with
+        its closest centerline point. Returns arrays ``lane`` (index into :attr:`lane_ids`), ``s``,
+        ``lateral`` (+ left), ``distance`` and ``heading`` (of the closest segment), one entry per lane."""
+        x, y = float(xy[0]), float(xy[1])
+        empty = {k: np.empty(0) for k in ("s", "lateral", "distance", "heading")} | {"lane": np.empty(0, int)}
+        if not self.lanes:
+            return empty
+        seg = self._segments
+        idx = seg["tree"].query(shapely.box(x - radius, y - radius, x + radius, y + radius))
+        if len(idx) == 0:
+            return empty
+        a, d, l2 = seg["a"][idx], seg["d"][idx], seg["l2"][idx]
+        rel = np.array([x, y]) - a
+        t = np.clip(np.einsum("ij,ij->i", rel, d) / np.where(l2 > 0, l2, 1.0), 0.0, 1.0)
+        off = rel - t[:, None] * d
+        dist2 = np.einsum("ij,ij->i", off, off)
+        lane = seg["lane"][idx]
+        order = np.lexsort((dist2, lane))
+        _, first = np.unique(lane[order], return_index=True)
+        pick = order[first]
+        dist = np.sqrt(dist2[pick])
+        cross = d[pick, 0] * rel[pick, 1] - d[pick, 1] * rel[pick, 0]
+        return {"lane": lane[pick], "s": seg["s0"][idx[pick]] + t[pick] * np.sqrt(l2[pick]),
+                "lateral": np.where(cross >= 0, dist, -dist), "distance": dist, "heading": seg["heading"][idx[pick]]}
 
     def lanes_at(self, xy: np.ndarray | tuple[float, float], *, drivable_only: bool = False) -> list[str]:
         """Ids of lanes whose polygon covers the point ``xy``."""

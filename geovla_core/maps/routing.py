@@ -28,27 +28,42 @@ __all__ = ["LANE_CHANGE_LENGTH", "Route", "straightest_successor", "path_ahead",
 
 @dataclass
 class Route:
-    """Lanes in driving order, starting at arc length ``start_s`` on the first lane.
+    """Lanes in driving order, from arc length ``start_s`` on the first lane to ``end_s`` on the last
+    (None: its end).
 
     ``transitions[i]`` says how ``lane_ids[i + 1]`` is reached: ``"successor"``, ``"lane_change_left"``
-    or ``"lane_change_right"``. ``centerline`` runs from the start position to the end of the route;
-    ``lane_starts[i]`` is the arc length along it where lane ``i`` begins (0 for the first).
+    or ``"lane_change_right"``. ``lane_starts[i]`` is the distance along the route where lane ``i``
+    begins (0 for the first); :attr:`centerline` (built on first use) is the route as one polyline.
     """
 
     lane_ids: list[str]
-    centerline: np.ndarray
     lane_starts: np.ndarray
+    length: float
     start_s: float = 0.0
+    end_s: float | None = None
     transitions: list[str] = field(default_factory=list)
+    _line: np.ndarray | None = field(default=None, repr=False)
+    _rmap: "RoadMap | None" = field(default=None, repr=False)
 
     @property
-    def length(self) -> float:
-        return float(arc_lengths(self.centerline)[-1])
+    def centerline(self) -> np.ndarray:
+        if self._line is None:
+            self._line = _build(self._rmap, self.lane_ids, self.start_s, self.end_s, self.transitions).centerline
+        return self._line
 
     def lane_at(self, s: float) -> str:
-        """Id of the lane the route is on at arc length ``s`` along :attr:`centerline`."""
+        """Id of the lane the route is on at distance ``s`` along it."""
         i = int(np.searchsorted(self.lane_starts, s, side="right")) - 1
         return self.lane_ids[max(i, 0)]
+
+
+def _successor_route(rmap: "RoadMap", ids: list[str], start_s: float, end_s: float | None) -> Route:
+    """A successor-only route; its distances follow from the lane lengths, the polyline is lazy."""
+    lengths = np.array([rmap.lanes[i].length for i in ids])
+    lengths[0] -= start_s
+    starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+    total = float(lengths.sum() - (0.0 if end_s is None else rmap.lanes[ids[-1]].length - end_s))
+    return Route(list(ids), starts, max(total, 0.0), float(start_s), end_s, ["successor"] * (len(ids) - 1), None, rmap)
 
 
 def _end_heading(points: np.ndarray) -> float:
@@ -61,11 +76,18 @@ def _start_heading(points: np.ndarray) -> float:
     return float(np.arctan2(d[1], d[0]))
 
 
+_STRAIGHTEST: "weakref.WeakKeyDictionary[RoadMap, dict[str, str | None]]" = weakref.WeakKeyDictionary()
+
+
 def straightest_successor(rmap: "RoadMap", lane_id: str) -> str | None:
     """The successor whose overall heading (start to end) turns least from this lane's end heading;
     None at a dead end. Ties break on the lower id so the choice is deterministic."""
+    cache = _STRAIGHTEST.setdefault(rmap, {})
+    if lane_id in cache:
+        return cache[lane_id]
     lane = rmap.lane(lane_id)
     if not lane.successors:
+        cache[lane_id] = None
         return None
     h0 = _end_heading(lane.centerline)
 
@@ -75,7 +97,8 @@ def straightest_successor(rmap: "RoadMap", lane_id: str) -> str | None:
         h = np.arctan2(chord[1], chord[0]) if np.hypot(*chord) > 1e-6 else _start_heading(c)
         return abs(float(wrap_angle(h - h0))), sid
 
-    return min(lane.successors, key=turn)
+    cache[lane_id] = min(lane.successors, key=turn)
+    return cache[lane_id]
 
 
 def _build(rmap: "RoadMap", lane_ids: list[str], start_s: float, end_s: float | None, transitions: list[str]) -> Route:
@@ -106,7 +129,8 @@ def _build(rmap: "RoadMap", lane_ids: list[str], start_s: float, end_s: float | 
     line = concat_polylines(parts)
     if len(line) < 2:
         line = np.vstack([line, line])
-    return Route(list(lane_ids), line, np.asarray(starts), float(start_s), list(transitions))
+    return Route(list(lane_ids), np.asarray(starts), float(arc_lengths(line)[-1]), float(start_s), end_s,
+                 list(transitions), line, rmap)
 
 
 def path_ahead(
@@ -135,7 +159,7 @@ def path_ahead(
         ids.append(nxt)
         remaining -= rmap.lanes[nxt].length
     end_s = rmap.lanes[ids[-1]].length + remaining if remaining < 0 else None
-    return _build(rmap, ids, s, end_s, ["successor"] * (len(ids) - 1))
+    return _successor_route(rmap, ids, s, end_s)
 
 
 def route_from(
@@ -163,7 +187,7 @@ def route_from(
         ids.append(nxt)
         remaining -= rmap.lanes[nxt].length
     end_s = rmap.lanes[ids[-1]].length + remaining if remaining < 0 else None
-    return _build(rmap, ids, s, end_s, ["successor"] * (len(ids) - 1))
+    return _successor_route(rmap, ids, s, end_s)
 
 
 def _pick_turn(rmap: "RoadMap", lane_id: str, turn: str) -> str:
