@@ -25,7 +25,15 @@ from geovla_core.maps.junctions import (
     turn_of,
 )
 from geovla_core.maps.loading import find_map_source, load_map, load_tracks
-from geovla_core.maps.model import Area, Crosswalk, Intersection, Lane, LaneBoundary, LineType, RoadBoundary
+from geovla_core.maps.model import (
+    Area,
+    Crosswalk,
+    Intersection,
+    Lane,
+    LaneBoundary,
+    LineType,
+    RoadBoundary,
+)
 from geovla_core.maps.queries import (
     BoundaryDistances,
     LaneMatch,
@@ -37,9 +45,20 @@ from geovla_core.maps.queries import (
     lateral_chain,
 )
 from geovla_core.maps.roadmap import RoadMap
-from geovla_core.maps.routing import Route, path_ahead, route_from, shortest_route, straightest_successor
+from geovla_core.maps.routing import (
+    Route,
+    path_ahead,
+    route_from,
+    shortest_route,
+    straightest_successor,
+)
 from geovla_core.maps.samples import sample_map, sample_maps
-from geovla_core.maps.shape import RoadShape, curvature_profile, polyline_shape, road_shape_ahead
+from geovla_core.maps.shape import (
+    RoadShape,
+    curvature_profile,
+    polyline_shape,
+    road_shape_ahead,
+)
 from geovla_core.maps.tracks import LoggedTrack
 
 __all__ = [

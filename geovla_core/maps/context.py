@@ -2,13 +2,28 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 from geovla_core.maps.geometry import Pose
-from geovla_core.maps.junctions import JunctionInfo, LaneEvent, Manoeuvres, allowed_manoeuvres, merges_and_splits_ahead, next_intersection
+from geovla_core.maps.junctions import (
+    JunctionInfo,
+    LaneEvent,
+    Manoeuvres,
+    allowed_manoeuvres,
+    merges_and_splits_ahead,
+    next_intersection,
+)
 from geovla_core.maps.model import LineType
-from geovla_core.maps.queries import BoundaryDistances, LaneMatch, LanePosition, boundary_distances, ego_lane, lane_position
+from geovla_core.maps.queries import (
+    BoundaryDistances,
+    LaneMatch,
+    LanePosition,
+    boundary_distances,
+    ego_lane,
+    lane_position,
+)
 from geovla_core.maps.shape import RoadShape, road_shape_ahead
 
 if TYPE_CHECKING:
@@ -39,7 +54,7 @@ class EgoContext:
         return None if self.match is None else self.match.lane_id
 
 
-def ego_context(rmap: "RoadMap", pose: Pose, *, shape_distance: float = 50.0, junction_distance: float = 200.0,
+def ego_context(rmap: RoadMap, pose: Pose, *, shape_distance: float = 50.0, junction_distance: float = 200.0,
                 event_distance: float = 200.0, prefer: Sequence[str] | None = None) -> EgoContext:
     """Run every query at ``pose``; ``prefer`` (a planned route's lane ids) picks the branch at splits."""
     pose = (float(pose[0]), float(pose[1]), float(pose[2]))

@@ -6,7 +6,7 @@ arc length, heading and curvature the same way.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

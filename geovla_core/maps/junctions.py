@@ -11,8 +11,9 @@ of each other; the number of groups is the number of arms.
 from __future__ import annotations
 
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,8 +24,17 @@ if TYPE_CHECKING:
     from geovla_core.maps.roadmap import RoadMap
 
 __all__ = [
-    "JunctionInfo", "LaneEvent", "Manoeuvres", "junction_of", "junction_members", "count_arms",
-    "junction_kind", "next_intersection", "merges_and_splits_ahead", "allowed_manoeuvres", "turn_of",
+    "JunctionInfo",
+    "LaneEvent",
+    "Manoeuvres",
+    "allowed_manoeuvres",
+    "count_arms",
+    "junction_kind",
+    "junction_members",
+    "junction_of",
+    "merges_and_splits_ahead",
+    "next_intersection",
+    "turn_of",
 ]
 
 ARM_ANGLE = np.deg2rad(35.0)
@@ -32,10 +42,10 @@ ARM_DISTANCE = 40.0
 STRAIGHT_TURN = np.deg2rad(30.0)
 U_TURN = np.deg2rad(150.0)
 
-_CACHE: "weakref.WeakKeyDictionary[RoadMap, dict]" = weakref.WeakKeyDictionary()
+_CACHE: weakref.WeakKeyDictionary[RoadMap, dict] = weakref.WeakKeyDictionary()
 
 
-def _junctions(rmap: "RoadMap") -> dict:
+def _junctions(rmap: RoadMap) -> dict:
     cache = _CACHE.setdefault(rmap, {})
     if "of" not in cache:
         of: dict[str, str] = {}
@@ -62,12 +72,12 @@ def _junctions(rmap: "RoadMap") -> dict:
     return cache
 
 
-def junction_of(rmap: "RoadMap", lane_id: str) -> str | None:
+def junction_of(rmap: RoadMap, lane_id: str) -> str | None:
     """Id of the junction the lane belongs to, or None."""
     return _junctions(rmap)["of"].get(lane_id)
 
 
-def junction_members(rmap: "RoadMap", junction_id: str) -> list[str]:
+def junction_members(rmap: RoadMap, junction_id: str) -> list[str]:
     return list(_junctions(rmap)["members"].get(junction_id, []))
 
 
@@ -99,7 +109,7 @@ def _close(a: tuple[np.ndarray, float], b: tuple[np.ndarray, float]) -> bool:
     return abs(float(wrap_angle(a[1] - b[1]))) < ARM_ANGLE and float(np.linalg.norm(a[0] - b[0])) < ARM_DISTANCE
 
 
-def count_arms(rmap: "RoadMap", junction_id: str) -> int:
+def count_arms(rmap: RoadMap, junction_id: str) -> int:
     """Number of roads meeting at the junction (see the module docstring for the grouping).
 
     Entering lanes (and CommonRoad incoming groups) define arms first. Each leaving lane is then
@@ -178,7 +188,7 @@ class JunctionInfo:
     inside: bool
 
 
-def next_intersection(rmap: "RoadMap", lane_id: str, s: float, max_distance: float = 200.0, *,
+def next_intersection(rmap: RoadMap, lane_id: str, s: float, max_distance: float = 200.0, *,
                       prefer: Sequence[str] | None = None) -> JunctionInfo | None:
     """The first junction on the path ahead (straightest successors unless ``prefer``), or None."""
     from geovla_core.maps.routing import path_ahead
@@ -207,7 +217,7 @@ class LaneEvent:
     in_intersection: bool
 
 
-def merges_and_splits_ahead(rmap: "RoadMap", lane_id: str, s: float, distance: float = 200.0, *,
+def merges_and_splits_ahead(rmap: RoadMap, lane_id: str, s: float, distance: float = 200.0, *,
                             prefer: Sequence[str] | None = None, include_junctions: bool = False) -> list[LaneEvent]:
     """Splits and merges within ``distance`` m along the path ahead, nearest first. Those that only
     fan lanes out into or gather them out of a junction are left out unless ``include_junctions``."""
@@ -235,7 +245,7 @@ def merges_and_splits_ahead(rmap: "RoadMap", lane_id: str, s: float, distance: f
     return sorted(events, key=lambda e: e.distance)
 
 
-def turn_of(rmap: "RoadMap", lane_id: str) -> str:
+def turn_of(rmap: RoadMap, lane_id: str) -> str:
     """``"straight"``, ``"left"``, ``"right"`` or ``"u_turn"`` for a lane entering a junction, from the
     heading change through its chain of junction lanes (the map's own ``attributes["turn"]`` wins)."""
     lane = rmap.lanes[lane_id]
@@ -287,7 +297,7 @@ class Manoeuvres:
                 if getattr(self, n)]
 
 
-def _can_change(rmap: "RoadMap", lane_id: str, side: str, unknown_ok: bool) -> bool:
+def _can_change(rmap: RoadMap, lane_id: str, side: str, unknown_ok: bool) -> bool:
     lane = rmap.lanes[lane_id]
     nb = lane.left_neighbor if side == "left" else lane.right_neighbor
     same = lane.left_same_direction if side == "left" else lane.right_same_direction
@@ -297,7 +307,7 @@ def _can_change(rmap: "RoadMap", lane_id: str, side: str, unknown_ok: bool) -> b
     return line.crossable or (unknown_ok and line is LineType.UNKNOWN)
 
 
-def allowed_manoeuvres(rmap: "RoadMap", lane_id: str, s: float, lookahead: float = 150.0, *,
+def allowed_manoeuvres(rmap: RoadMap, lane_id: str, s: float, lookahead: float = 150.0, *,
                        unknown_line_crossable: bool = True) -> Manoeuvres:
     """Lane changes allowed by the neighbour links and the line between (dashed or virtual; unknown
     too when ``unknown_line_crossable``, since many maps leave markings out), and the turns at the

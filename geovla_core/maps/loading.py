@@ -42,7 +42,7 @@ def find_map_source(path: str | Path, source: str | None = None) -> tuple[str, A
                 return n, s
         except MapError:
             raise
-        except Exception:  # a source that cannot even sniff the file does not take it
+        except Exception:  # noqa: BLE001, S112 - a source that cannot even sniff the file does not take it
             continue
     known = ", ".join(f"{n} ({'/'.join(getattr(s, 'suffixes', ()))})" for n, s in sources) or "none installed"
     raise MapError(f"{p}: unsupported map format; known map sources: {known}")

@@ -23,16 +23,23 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from geovla_core.maps.geometry import arc_lengths, as_polyline, drop_duplicate_points, interpolate, project_point, segment_headings
+from geovla_core.maps.geometry import (
+    arc_lengths,
+    as_polyline,
+    drop_duplicate_points,
+    interpolate,
+    project_point,
+    segment_headings,
+)
 
 __all__ = [
-    "LineType",
-    "LaneBoundary",
-    "Lane",
-    "Intersection",
-    "Crosswalk",
-    "RoadBoundary",
     "Area",
+    "Crosswalk",
+    "Intersection",
+    "Lane",
+    "LaneBoundary",
+    "LineType",
+    "RoadBoundary",
     "polygonal",
 ]
 

@@ -21,13 +21,13 @@ if TYPE_CHECKING:
     from geovla_core.maps.roadmap import RoadMap
 
 __all__ = [
+    "BoundaryDistances",
     "LaneMatch",
     "LanePosition",
-    "BoundaryDistances",
+    "boundary_distances",
+    "boundary_line_types",
     "ego_lane",
     "lane_position",
-    "boundary_line_types",
-    "boundary_distances",
     "lateral_chain",
 ]
 
@@ -50,7 +50,7 @@ class LaneMatch:
     inside: bool
 
 
-def ego_lane(rmap: "RoadMap", pose: Pose, *, max_distance: float = 3.0,
+def ego_lane(rmap: RoadMap, pose: Pose, *, max_distance: float = 3.0,
              max_heading_error: float = MAX_HEADING_ERROR) -> LaneMatch | None:
     """The drivable lane the ego at ``pose`` is driving in, or None when off-road / wrong-way.
 
@@ -83,7 +83,7 @@ def ego_lane(rmap: "RoadMap", pose: Pose, *, max_distance: float = 3.0,
     return None if best is None else best[1]
 
 
-def lateral_chain(rmap: "RoadMap", lane_id: str, side: str, *, same_direction_only: bool,
+def lateral_chain(rmap: RoadMap, lane_id: str, side: str, *, same_direction_only: bool,
                   drivable_only: bool = True) -> list[tuple[str, str]]:
     """Lanes beside ``lane_id`` towards ``side`` (``"left"``/``"right"`` as seen by its driver), nearest
     first, as ``(lane_id, own_side)`` where ``own_side`` is the neighbour's own side that faces away
@@ -121,7 +121,7 @@ class LanePosition:
     lane_ids_left_to_right: tuple[str, ...]
 
 
-def lane_position(rmap: "RoadMap", lane_id: str) -> LanePosition:
+def lane_position(rmap: RoadMap, lane_id: str) -> LanePosition:
     """Count the same-direction lanes side by side with ``lane_id`` (through neighbour links)."""
     left = [lid for lid, _ in lateral_chain(rmap, lane_id, "left", same_direction_only=True)]
     right = [lid for lid, _ in lateral_chain(rmap, lane_id, "right", same_direction_only=True)]
@@ -129,7 +129,7 @@ def lane_position(rmap: "RoadMap", lane_id: str) -> LanePosition:
     return LanePosition(len(order), len(left) + 1, len(right) + 1, order)
 
 
-def boundary_line_types(rmap: "RoadMap", lane_id: str) -> tuple[LineType, LineType]:
+def boundary_line_types(rmap: RoadMap, lane_id: str) -> tuple[LineType, LineType]:
     """``(left, right)`` line types of the lane's own boundaries."""
     lane = rmap.lane(lane_id)
     return lane.left.line_type, lane.right.line_type
@@ -152,7 +152,7 @@ def _outer_bound(lane: Lane, own_side: str):
     return lane.left if own_side == "left" else lane.right
 
 
-def boundary_distances(rmap: "RoadMap", pose: Pose, match: LaneMatch | None = None) -> BoundaryDistances | None:
+def boundary_distances(rmap: RoadMap, pose: Pose, match: LaneMatch | None = None) -> BoundaryDistances | None:
     """Distances to lane lines and road edges at ``pose``; None when the ego is in no lane."""
     match = match or ego_lane(rmap, pose)
     if match is None:

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from functools import cached_property
-from typing import Any, Iterable, Mapping, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 import shapely
@@ -12,7 +13,14 @@ from shapely.geometry import MultiPolygon, Polygon
 
 from geovla_core.maps.errors import MapError, warn_repaired, where
 from geovla_core.maps.geometry import Pose
-from geovla_core.maps.model import Area, Crosswalk, Intersection, Lane, LineType, RoadBoundary
+from geovla_core.maps.model import (
+    Area,
+    Crosswalk,
+    Intersection,
+    Lane,
+    LineType,
+    RoadBoundary,
+)
 
 __all__ = ["RoadMap"]
 
@@ -252,7 +260,7 @@ class RoadMap:
         """Sum of all lane centerline lengths (m)."""
         return float(sum(lane.length for lane in self.lanes.values()))
 
-    def view(self, pose: Pose, radius: float) -> "RoadMap":
+    def view(self, pose: Pose, radius: float) -> RoadMap:
         """A new map cropped to a disc of ``radius`` m around ``pose`` and expressed in its ego frame
         (x forward, y left). Lanes are cut at the cross-sections where the disc leaves them; links to
         lanes outside the view are dropped."""

@@ -6,16 +6,23 @@ lane changes to a same-direction neighbour) with its centerline as one polyline.
 
 from __future__ import annotations
 
+import itertools
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from geovla_core.maps.errors import MapError
-from geovla_core.maps.geometry import arc_lengths, concat_polylines, substring, wrap_angle
+from geovla_core.maps.geometry import (
+    arc_lengths,
+    concat_polylines,
+    substring,
+    wrap_angle,
+)
 
 if TYPE_CHECKING:
     from geovla_core.maps.roadmap import RoadMap
@@ -23,7 +30,7 @@ if TYPE_CHECKING:
 LANE_CHANGE_LENGTH = 10.0
 """Metres a route's centerline takes to move over to the neighbouring lane."""
 
-__all__ = ["LANE_CHANGE_LENGTH", "Route", "straightest_successor", "path_ahead", "route_from", "shortest_route"]
+__all__ = ["LANE_CHANGE_LENGTH", "Route", "path_ahead", "route_from", "shortest_route", "straightest_successor"]
 
 
 @dataclass
@@ -43,7 +50,7 @@ class Route:
     end_s: float | None = None
     transitions: list[str] = field(default_factory=list)
     _line: np.ndarray | None = field(default=None, repr=False)
-    _rmap: "RoadMap | None" = field(default=None, repr=False)
+    _rmap: RoadMap | None = field(default=None, repr=False)
 
     @property
     def centerline(self) -> np.ndarray:
@@ -57,7 +64,7 @@ class Route:
         return self.lane_ids[max(i, 0)]
 
 
-def _successor_route(rmap: "RoadMap", ids: list[str], start_s: float, end_s: float | None) -> Route:
+def _successor_route(rmap: RoadMap, ids: list[str], start_s: float, end_s: float | None) -> Route:
     """A successor-only route; its distances follow from the lane lengths, the polyline is lazy."""
     lengths = np.array([rmap.lanes[i].length for i in ids])
     lengths[0] -= start_s
@@ -76,10 +83,10 @@ def _start_heading(points: np.ndarray) -> float:
     return float(np.arctan2(d[1], d[0]))
 
 
-_STRAIGHTEST: "weakref.WeakKeyDictionary[RoadMap, dict[str, str | None]]" = weakref.WeakKeyDictionary()
+_STRAIGHTEST: weakref.WeakKeyDictionary[RoadMap, dict[str, str | None]] = weakref.WeakKeyDictionary()
 
 
-def straightest_successor(rmap: "RoadMap", lane_id: str) -> str | None:
+def straightest_successor(rmap: RoadMap, lane_id: str) -> str | None:
     """The successor whose overall heading (start to end) turns least from this lane's end heading;
     None at a dead end. Ties break on the lower id so the choice is deterministic."""
     cache = _STRAIGHTEST.setdefault(rmap, {})
@@ -101,7 +108,7 @@ def straightest_successor(rmap: "RoadMap", lane_id: str) -> str | None:
     return cache[lane_id]
 
 
-def _build(rmap: "RoadMap", lane_ids: list[str], start_s: float, end_s: float | None, transitions: list[str]) -> Route:
+def _build(rmap: RoadMap, lane_ids: list[str], start_s: float, end_s: float | None, transitions: list[str]) -> Route:
     """Join the lanes' centerlines. A lane change leaves the old lane halfway along what is left of
     it and joins the new lane ``LANE_CHANGE_LENGTH`` m ahead of the point beside it (one diagonal
     segment)."""
@@ -134,7 +141,7 @@ def _build(rmap: "RoadMap", lane_ids: list[str], start_s: float, end_s: float | 
 
 
 def path_ahead(
-    rmap: "RoadMap",
+    rmap: RoadMap,
     lane_id: str,
     s: float,
     distance: float,
@@ -163,7 +170,7 @@ def path_ahead(
 
 
 def route_from(
-    rmap: "RoadMap",
+    rmap: RoadMap,
     lane_id: str,
     distance: float,
     *,
@@ -190,7 +197,7 @@ def route_from(
     return _successor_route(rmap, ids, s, end_s)
 
 
-def _pick_turn(rmap: "RoadMap", lane_id: str, turn: str) -> str:
+def _pick_turn(rmap: RoadMap, lane_id: str, turn: str) -> str:
     h0 = _end_heading(rmap.lanes[lane_id].centerline)
     turns = {}
     for sid in rmap.lanes[lane_id].successors:
@@ -206,10 +213,10 @@ def _pick_turn(rmap: "RoadMap", lane_id: str, turn: str) -> str:
 
 
 # -- shortest paths ------------------------------------------------------------------------------
-_GRAPHS: "weakref.WeakKeyDictionary[RoadMap, dict[tuple[bool, float], tuple]]" = weakref.WeakKeyDictionary()
+_GRAPHS: weakref.WeakKeyDictionary[RoadMap, dict[tuple[bool, float], tuple]] = weakref.WeakKeyDictionary()
 
 
-def _graph(rmap: "RoadMap", lane_changes: bool, change_cost: float):
+def _graph(rmap: RoadMap, lane_changes: bool, change_cost: float):
     cache = _GRAPHS.setdefault(rmap, {})
     key = (lane_changes, change_cost)
     if key not in cache:
@@ -235,7 +242,7 @@ def _graph(rmap: "RoadMap", lane_changes: bool, change_cost: float):
 
 
 def shortest_route(
-    rmap: "RoadMap",
+    rmap: RoadMap,
     start: str,
     goal: str,
     *,
@@ -256,5 +263,5 @@ def shortest_route(
         chain.append(int(pred[chain[-1]]))
     chain.reverse()
     ids = [rmap.lane_ids[k] for k in chain]
-    transitions = [kind[(a, b)] for a, b in zip(chain[:-1], chain[1:])]
+    transitions = [kind[(a, b)] for a, b in itertools.pairwise(chain)]
     return _build(rmap, ids, 0.0, None, transitions)

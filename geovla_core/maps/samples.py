@@ -7,7 +7,7 @@ from pathlib import Path
 
 from geovla_core.maps.errors import MapError
 
-__all__ = ["SAMPLE_SUFFIXES", "sample_maps", "sample_map"]
+__all__ = ["SAMPLE_SUFFIXES", "sample_map", "sample_maps"]
 
 SAMPLE_SUFFIXES = (".xml", ".osm", ".xodr")
 

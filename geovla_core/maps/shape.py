@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -12,7 +13,7 @@ from geovla_core.maps.geometry import arc_lengths
 if TYPE_CHECKING:
     from geovla_core.maps.roadmap import RoadMap
 
-__all__ = ["RoadShape", "curvature_profile", "road_shape_ahead", "polyline_shape"]
+__all__ = ["RoadShape", "curvature_profile", "polyline_shape", "road_shape_ahead"]
 
 STRAIGHT_HEADING_DEG = 5.0
 """Below this net heading change over the look-ahead the road counts as straight."""
@@ -95,15 +96,14 @@ def polyline_shape(points: np.ndarray, *, s_range: tuple[float, float] | None = 
     return RoadShape(kind, length, change, mean, peak, radius, tuple(lane_ids))
 
 
-def road_shape_ahead(rmap: "RoadMap", lane_id: str, s: float, distance: float = 50.0, *,
+def road_shape_ahead(rmap: RoadMap, lane_id: str, s: float, distance: float = 50.0, *,
                      prefer: Sequence[str] | None = None, window: float = 5.0,
                      straight_deg: float = STRAIGHT_HEADING_DEG) -> RoadShape:
     """Shape of the next ``distance`` m along the lane graph from ``s`` on ``lane_id`` (straightest
     successor at splits unless ``prefer`` names the route). ``distance`` may come out shorter at a
     dead end."""
-    from geovla_core.maps.routing import path_ahead
-
     from geovla_core.maps.geometry import concat_polylines
+    from geovla_core.maps.routing import path_ahead
 
     route = path_ahead(rmap, lane_id, s, distance, prefer=prefer)
     full = concat_polylines([rmap.lanes[i].centerline for i in route.lane_ids])

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections import Counter
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from geovla_core.maps.junctions import count_arms, junction_kind
 from geovla_core.maps.roadmap import RoadMap

@@ -11,7 +11,7 @@ import numpy as np
 from geovla_core.maps.model import Intersection, Lane, LaneBoundary, LineType
 from geovla_core.maps.roadmap import RoadMap
 
-__all__ = ["offset_polyline", "lane_from_centerline", "straight_road", "arc_road", "junction", "split_road", "merge_road"]
+__all__ = ["arc_road", "junction", "lane_from_centerline", "merge_road", "offset_polyline", "split_road", "straight_road"]
 
 
 def offset_polyline(points: np.ndarray, offset: float) -> np.ndarray:
@@ -56,7 +56,7 @@ def straight_road(n_lanes: int = 3, length: float = 200.0, width: float = 3.5, *
         y = (n_lanes - i - 0.5) * width
         left_t = LineType.SOLID if i == 0 else LineType.DASHED
         right_t = LineType.SOLID if i == n_lanes - 1 else LineType.DASHED
-        kw = dict(speed_limit=speed_limit, road_id="road", left_neighbor=None, right_neighbor=None)
+        kw = {"speed_limit": speed_limit, "road_id": "road", "left_neighbor": None, "right_neighbor": None}
         if i > 0:
             kw["left_neighbor"] = f"L{i - 1}"
         elif opposite_lanes:
@@ -69,7 +69,7 @@ def straight_road(n_lanes: int = 3, length: float = 200.0, width: float = 3.5, *
         start = o + y * n + length * u
         left_t = LineType.SOLID if j == 0 else LineType.DASHED
         right_t = LineType.SOLID if j == opposite_lanes - 1 else LineType.DASHED
-        kw = dict(speed_limit=speed_limit, road_id="road")
+        kw = {"speed_limit": speed_limit, "road_id": "road"}
         kw["left_neighbor"], kw["left_same_direction"] = (f"O{j - 1}", True) if j > 0 else ("L0", False)
         if j < opposite_lanes - 1:
             kw["right_neighbor"] = f"O{j + 1}"
@@ -91,9 +91,9 @@ def arc_road(radius: float, angle: float, *, n_lanes: int = 1, width: float = 3.
         centre = np.array([0.0, sign * radius])
         pts = centre + np.column_stack([r * np.sin(t), -sign * r * np.cos(t)])
         lid = "A" if i == 0 else f"A{i}"
-        kw = dict(road_id="arc", left_neighbor=None if i == 0 else ("A" if i == 1 else f"A{i - 1}"),
-                  right_neighbor=f"A{i + 1}" if i < n_lanes - 1 else None,
-                  predecessors=["S"] if (lead_in > 0 and i == 0) else [])
+        kw = {"road_id": "arc", "left_neighbor": None if i == 0 else ("A" if i == 1 else f"A{i - 1}"),
+                  "right_neighbor": f"A{i + 1}" if i < n_lanes - 1 else None,
+                  "predecessors": ["S"] if (lead_in > 0 and i == 0) else []}
         lanes.append(lane_from_centerline(lid, pts, width, **kw))
     if lead_in > 0:
         lanes.append(lane_from_centerline("S", _line((-lead_in, 0.0), 0.0, lead_in), width, successors=["A"]))

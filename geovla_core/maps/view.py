@@ -9,7 +9,15 @@ import shapely
 from shapely.geometry import LineString, Point
 
 from geovla_core.maps.geometry import Pose, substring, to_ego
-from geovla_core.maps.model import Area, Crosswalk, Intersection, Lane, LaneBoundary, RoadBoundary, polygonal
+from geovla_core.maps.model import (
+    Area,
+    Crosswalk,
+    Intersection,
+    Lane,
+    LaneBoundary,
+    RoadBoundary,
+    polygonal,
+)
 
 if TYPE_CHECKING:
     from geovla_core.maps.roadmap import RoadMap
@@ -58,7 +66,7 @@ def _cut_lane(lane: Lane, disc, pose: Pose) -> Lane | None:
     )
 
 
-def crop_to_ego(rmap: "RoadMap", pose: Pose, radius: float) -> "RoadMap":
+def crop_to_ego(rmap: RoadMap, pose: Pose, radius: float) -> RoadMap:
     """See :meth:`RoadMap.view`. Each kept lane's ``attributes["s_offset"]`` is where its cropped
     centerline starts along the original one."""
     from geovla_core.maps.roadmap import RoadMap

@@ -5,12 +5,21 @@ from __future__ import annotations
 
 import json
 import types
+from pathlib import Path
 
 import pytest
 
 from geovla_core import hookimpl
 from geovla_core.cli.main import main
-from geovla_core.maps import LoggedTrack, MapError, find_map_source, load_map, load_tracks, sample_map, sample_maps
+from geovla_core.maps import (
+    LoggedTrack,
+    MapError,
+    find_map_source,
+    load_map,
+    load_tracks,
+    sample_map,
+    sample_maps,
+)
 from geovla_core.maps import synthetic as sy
 from geovla_core.plugins import get_plugin_manager, reset_plugin_manager
 
@@ -25,7 +34,7 @@ class _StraightSource:
         return str(path).endswith(".road.json")
 
     def load(self, path):
-        spec = json.loads(open(path).read())
+        spec = json.loads(Path(path).read_text())
         m = sy.straight_road(spec["lanes"], length=spec["length"])
         m.source_path = str(path)
         return m

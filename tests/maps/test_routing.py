@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geovla_core.maps import MapError, path_ahead, route_from, shortest_route, straightest_successor
+from geovla_core.maps import (
+    MapError,
+    path_ahead,
+    route_from,
+    shortest_route,
+    straightest_successor,
+)
 from geovla_core.maps import synthetic as sy
 from geovla_core.maps.geometry import arc_lengths
 

@@ -10,13 +10,22 @@ import shapely
 from lxml import etree
 from shapely.errors import GEOSException
 
-from geovla_core.maps import Crosswalk, Intersection, Lane, LaneBoundary, LineType, MapError, MapWarning, RoadMap
+from geovla_core.maps import (
+    Crosswalk,
+    Intersection,
+    Lane,
+    LaneBoundary,
+    LineType,
+    MapError,
+    MapWarning,
+    RoadMap,
+)
 from geovla_core.maps.geometry import centerline_from_bounds
 from geovla_core.maps.model import polygonal
 
 from .xmlutil import ctx, parse, points, ref, text_float
 
-__all__ = ["read_roadmap", "LINE_MARKINGS", "NOT_DRIVABLE"]
+__all__ = ["LINE_MARKINGS", "NOT_DRIVABLE", "read_roadmap"]
 
 LINE_MARKINGS: dict[str, LineType] = {
     "solid": LineType.SOLID,

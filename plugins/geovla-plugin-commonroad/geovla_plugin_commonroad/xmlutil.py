@@ -14,9 +14,9 @@ from lxml import etree
 
 from geovla_core.maps import MapError
 
-__all__ = ["parse", "ctx", "text_float", "parse_float", "value", "points", "child_float", "ref"]
+__all__ = ["child_float", "ctx", "parse", "parse_float", "points", "ref", "text_float", "value"]
 
-_PARSER_KW = dict(resolve_entities=False, no_network=True, huge_tree=False, remove_comments=True)
+_PARSER_KW = {"resolve_entities": False, "no_network": True, "huge_tree": False, "remove_comments": True}
 
 
 def parse(path: Path) -> etree._Element:

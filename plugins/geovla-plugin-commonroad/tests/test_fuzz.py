@@ -5,11 +5,11 @@ from __future__ import annotations
 import re
 import warnings
 
+from geovla_plugin_commonroad import read_roadmap, read_tracks
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from geovla_core.maps import MapError, RoadMap
-from geovla_plugin_commonroad import read_roadmap, read_tracks
 
 _NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e-?\d+)?")
 _REPLACEMENTS = ["nan", "inf", "-1e400", "1e308", "", "abc", "0", "-0", "1e-320", "<", "&amp;", "]]>", "99999999"]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from geovla_plugin_commonroad import read_roadmap, read_tracks
 
 from geovla_core.cli.main import main
 from geovla_core.maps import (
@@ -17,7 +18,6 @@ from geovla_core.maps import (
     road_shape_ahead,
 )
 from geovla_core.plugins import get_plugin_manager, reset_plugin_manager
-from geovla_plugin_commonroad import read_roadmap, read_tracks
 
 R = 60.0  # radius of the curved section's centre line
 W = 3.5

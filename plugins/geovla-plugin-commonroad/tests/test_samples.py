@@ -4,9 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from geovla_core.maps import LineType, count_arms, ego_lane, lane_position, merges_and_splits_ahead, next_intersection
 from geovla_plugin_commonroad import CommonRoadSource, read_roadmap, read_tracks
+
+from geovla_core.maps import (
+    LineType,
+    count_arms,
+    ego_lane,
+    lane_position,
+    merges_and_splits_ahead,
+    next_intersection,
+)
 
 
 def test_us101_lane_counts_and_markings(samples):
