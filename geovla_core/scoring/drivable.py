@@ -33,7 +33,7 @@ class DrivableMap:
 
     @classmethod
     def build(cls, polygons: tuple[MapPolygon, ...] | list[MapPolygon], center_xy: tuple[float, float],
-              route_lane_ids: tuple[str, ...] | list[str], radius: float = MAP_RADIUS) -> "DrivableMap":
+              route_lane_ids: tuple[str, ...] | list[str], radius: float = MAP_RADIUS) -> DrivableMap:
         kept = [p for p in polygons if p.layer != "ROADBLOCK_CONNECTOR"]
         geoms = np.array([shapely.Polygon(p.exterior, p.interiors or None) for p in kept], dtype=object)
         if len(geoms):

@@ -51,7 +51,7 @@ class ProposalMetrics:
     def multiplier(self) -> np.ndarray:
         return self.nc * self.dac
 
-    def take(self, idx: np.ndarray | list[int]) -> "ProposalMetrics":
+    def take(self, idx: np.ndarray | list[int]) -> ProposalMetrics:
         idx = np.asarray(idx)
         return ProposalMetrics(
             self.states[idx], self.nc[idx], self.dac[idx], self.ddc[idx], self.ttc[idx], self.comfort[idx],
@@ -60,8 +60,8 @@ class ProposalMetrics:
         )
 
     @staticmethod
-    def concat(parts: list["ProposalMetrics"]) -> "ProposalMetrics":
-        cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+    def concat(parts: list[ProposalMetrics]) -> ProposalMetrics:
+        cat = lambda name: np.concatenate([getattr(p, name) for p in parts])
         return ProposalMetrics(
             cat("states"), cat("nc"), cat("dac"), cat("ddc"), cat("ttc"), cat("comfort"), cat("comfort_terms"),
             cat("progress_raw"), cat("collision_step"), cat("ttc_step"), cat("ego_areas"),
@@ -79,7 +79,7 @@ class PreparedScene:
     reference: ProposalMetrics | None = None  # the reference proposal (PDM-Closed stand-in), scored once
 
     @classmethod
-    def build(cls, scene: ScoringScene) -> "PreparedScene":
+    def build(cls, scene: ScoringScene) -> PreparedScene:
         init = initial_state_array(scene.ego)
         e = scene.ego
         center = (e.x + C.REAR_AXLE_TO_CENTER * np.cos(e.heading), e.y + C.REAR_AXLE_TO_CENTER * np.sin(e.heading))

@@ -10,8 +10,9 @@ their box-centre states at 10 Hz; their types map to NAVSIM's (car/truck/bus/...
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 import shapely

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import gzip
 import json
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from .errors import SceneFormatError
 from .scene import ScoringScene, scene_from_dict

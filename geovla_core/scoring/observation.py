@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from .ego_box import box_coords, polygons
 from .constants import NUM_OBSERVATION_FRAMES
+from .ego_box import box_coords, polygons
 from .scene import Track
 
 
@@ -31,7 +31,7 @@ class Observation:
     frame_entries: np.ndarray  # (n_tracks, n_frames) entry index, -1 where absent
 
     @classmethod
-    def from_tracks(cls, tracks: tuple[Track, ...] | list[Track]) -> "Observation":
+    def from_tracks(cls, tracks: tuple[Track, ...] | list[Track]) -> Observation:
         tokens, is_agent, speed, heading0 = [], [], [], []
         e_track, e_frame, centers, headings, hl, hw = [], [], [], [], [], []
         for i, t in enumerate(tracks):

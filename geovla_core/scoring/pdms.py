@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -101,9 +102,10 @@ def _plan_references(prepared: list[PreparedScene], planner: ReferencePlannerCon
 
 
 def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
-                planner: ReferencePlannerConfig = ReferencePlannerConfig(),
+                planner: ReferencePlannerConfig | None = None,
                 memo: dict | None = None) -> list[SceneScore]:
     """Score a chunk of scenes; all simulations of a stage run as one batch across the chunk's scenes."""
+    planner = planner or ReferencePlannerConfig()
     cache = ReferenceCache(cache_dir) if cache_dir else None
     memo = {} if memo is None else memo
     results: dict[int, SceneScore] = {}

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
+import shapely.ops
 
 from . import constants as C
 from .constants import ReferencePlannerConfig
@@ -52,10 +53,9 @@ def _parallel(poses: np.ndarray, offset: float) -> np.ndarray:
     return np.stack([poses[:, 0] + np.cos(theta) * offset, poses[:, 1] + np.sin(theta) * offset, poses[:, 2]], axis=1)
 
 
-def unroll_proposals(prepared, config: ReferencePlannerConfig = ReferencePlannerConfig()) -> np.ndarray:
+def unroll_proposals(prepared, config: ReferencePlannerConfig | None = None) -> np.ndarray:
     """``(L * S, 41, 11)`` IDM proposals (lateral path outer, speed fraction inner), world frame."""
-    import shapely.ops  # noqa: F401  (substring)
-
+    config = config or ReferencePlannerConfig()
     scene = prepared.scene
     init = prepared.initial_state
     obs = prepared.observation
@@ -119,13 +119,13 @@ def _leading_agents(obs, t: int, corridor, path: _Path, ego_progress: np.ndarray
     return lead
 
 
-def plan_reference(prepared, score_fn, config: ReferencePlannerConfig = ReferencePlannerConfig()) -> np.ndarray:
+def plan_reference(prepared, score_fn, config: ReferencePlannerConfig | None = None) -> np.ndarray:
     """The best of the 15 proposals as ``(41, 3)`` world-frame rear-axle poses.
 
     ``score_fn(proposal_states) -> scores`` scores the proposals together (the PDM scorer, injected to keep
     this module free of the aggregation code).
     """
-    proposals = unroll_proposals(prepared, config)
+    proposals = unroll_proposals(prepared, config or ReferencePlannerConfig())
     scores = score_fn(proposals)
     best = int(np.argmax(scores))
     return proposals[best][:, [X, Y, HEADING]]

@@ -30,7 +30,7 @@ class SceneScore:
     details: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def invalid(cls, token: str, reason: str) -> "SceneScore":
+    def invalid(cls, token: str, reason: str) -> SceneScore:
         return cls(token=token, valid=False, reason=reason)
 
     def row(self) -> dict[str, Any]:

@@ -21,8 +21,9 @@ The on-disk form is the fixture format ``navsim-ref-scene/1`` (see
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 

@@ -11,7 +11,20 @@ from __future__ import annotations
 import numpy as np
 
 from . import constants as C
-from .trajectory import AX, AY, HEADING, STEER, STEER_RATE, VX, VY, X, Y, ANG_ACC, ANG_VEL, principal_value
+from .trajectory import (
+    ANG_ACC,
+    ANG_VEL,
+    AX,
+    AY,
+    HEADING,
+    STEER,
+    STEER_RATE,
+    VX,
+    VY,
+    X,
+    Y,
+    principal_value,
+)
 
 
 def normalize_angle(a: np.ndarray) -> np.ndarray:

@@ -57,7 +57,7 @@ def test_evaluate_jsonl_predictions_and_missing_scene(scene_file, tmp_path, caps
 
 
 def test_evaluate_errors_are_one_sentence(scene_file, tmp_path, capsys):
-    path, recs = scene_file
+    path, _ = scene_file
     bad = tmp_path / "bad.jsonl"
     bad.write_text('{"token": "a", "poses": [[0, 0, 0]]}\n{"token": "a", "poses": [[0, 0, 0]]}\n')
     assert main(["evaluate", "--scenes", str(path), "--predictions", str(bad)]) == 1

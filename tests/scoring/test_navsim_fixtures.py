@@ -8,7 +8,10 @@ from geovla_core.scoring.engine import PreparedScene, aggregate, evaluate_propos
 from geovla_core.scoring.metrics.comfort import TERMS, comfort_signals, comfort_terms
 from geovla_core.scoring.pdms import PDMScorer
 from geovla_core.scoring.scene import scene_from_dict
-from geovla_core.scoring.trajectory import agent_proposal_states, reference_proposal_states
+from geovla_core.scoring.trajectory import (
+    agent_proposal_states,
+    reference_proposal_states,
+)
 
 KEYS = {"nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ep": "ego_progress",
         "ttc": "time_to_collision_within_bound", "comfort": "comfort", "ddc": "driving_direction_compliance",

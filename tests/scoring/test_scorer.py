@@ -9,8 +9,13 @@ import numpy as np
 import pytest
 
 from geovla_core._builtin_plugins import BUILTIN_PLUGINS
-from geovla_core.scoring import PDMScorer, PredictionError, SceneFormatError, scene_from_dict
-from geovla_core.scoring import plugin
+from geovla_core.scoring import (
+    PDMScorer,
+    PredictionError,
+    SceneFormatError,
+    plugin,
+    scene_from_dict,
+)
 from geovla_core.scoring.cache import ReferenceCache, scene_fingerprint
 from geovla_core.types import Trajectory
 
