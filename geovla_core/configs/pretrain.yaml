@@ -48,5 +48,5 @@ data:
   num_workers: 0
   categories: null
 distributed:
-  strategy: ddp           # or fsdp (large backbones)
+  strategy: ddp           # fsdp: not supported yet (sharded checkpoint/merge missing)
   backend: auto           # nccl on GPU, gloo on CPU

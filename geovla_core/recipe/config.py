@@ -69,7 +69,7 @@ class BackboneSettings:
 
 @dataclass
 class DistributedSettings:
-    strategy: str = "ddp"  # "ddp" or "fsdp" (used only when WORLD_SIZE > 1)
+    strategy: str = "ddp"  # "ddp"; "fsdp" is refused for now (used only when WORLD_SIZE > 1)
     backend: str = "auto"  # "auto": nccl on GPU, gloo on CPU
 
 

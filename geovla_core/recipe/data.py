@@ -30,7 +30,7 @@ def collate(items: Sequence[dict[str, Any]]) -> dict[str, Any]:
         if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
             raise DatasetError(f"stage-1 sample {item.get('id', k)!r}: field 'image' must be (H, W, 3) uint8, "
                                f"got {img.dtype} {img.shape}")
-        tensors.append(torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1).float().div_(255.0))
+        tensors.append(torch.from_numpy(np.array(img, copy=True)).permute(2, 0, 1).float().div_(255.0))
     size = tensors[0].shape[-2:]
     tensors = [t if t.shape[-2:] == size else
                F.interpolate(t[None], size=tuple(size), mode="bilinear", align_corners=False, antialias=True)[0]

@@ -70,7 +70,7 @@ def shutdown(info: DistInfo) -> None:
 
 
 def wrap(module: nn.Module, info: DistInfo, strategy: str) -> nn.Module:
-    """DDP or FSDP around ``module`` when distributed; ``module`` itself otherwise."""
+    """DDP around ``module`` when distributed; ``module`` itself otherwise (FSDP: see below)."""
     if not info.enabled:
         return module
     if strategy == "ddp":
@@ -79,10 +79,10 @@ def wrap(module: nn.Module, info: DistInfo, strategy: str) -> nn.Module:
         ids = [info.device.index] if info.device.type == "cuda" else None
         return DDP(module, device_ids=ids, find_unused_parameters=False)
     if strategy == "fsdp":
-        from torch.distributed.fsdp import FullyShardedDataParallel as FSDP
-
-        # use_orig_params keeps frozen base weights and trainable LoRA weights in one wrapper
-        return FSDP(module, use_orig_params=True, device_id=info.device if info.device.type == "cuda" else None)
+        # Wrapping alone would train, but checkpoints, the held-out evaluation and the LoRA merge read the
+        # full parameters, which FSDP shards; until they gather them, refuse instead of writing shards.
+        raise ConfigError("distributed.strategy=fsdp is not supported yet (checkpointing and merging sharded "
+                          "parameters are not implemented); use distributed.strategy=ddp")
     raise ConfigError(f"distributed.strategy must be 'ddp' or 'fsdp', got {strategy!r}")
 
 

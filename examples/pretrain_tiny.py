@@ -1,0 +1,92 @@
+"""Stage 1 on a tiny random LLaVA-style backbone with Geo-QA built from the bundled sample maps (CPU, minutes).
+
+    python examples/pretrain_tiny.py [--work runs/pretrain_tiny] [--steps 240] [key=value ...]
+
+1. ``geovla scenes build`` + ``geovla qa build`` on the maps shipped in geovla_core/data/maps
+   (cached in --work), or ``--synthetic`` for drawn road views;
+2. a tiny CLIP + Llama LLaVA backbone built from a transformers config (tokenizer trained on the QA text);
+3. ``pretrain`` with geovla_core/configs/pretrain_tiny.yaml; prints held-out image-to-text retrieval
+   accuracy (against its chance level) and the held-out QA loss, before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from importlib.resources import files
+from pathlib import Path
+
+
+def geoqa_from_maps(work: Path, scenes: int, samples: int, seed: int):
+    from geovla_core.cli.main import main as geovla
+    from geovla_core.qa.dataset import GeoQADataset
+
+    scene_dir, qa_dir = work / "scenes", work / "geoqa"
+    if not (scene_dir / "scenes.jsonl").exists() and not any(scene_dir.glob("*.jsonl")):
+        assert geovla(["scenes", "build", "--out", str(scene_dir), "--n", str(scenes), "--seed", str(seed),
+                       "--overwrite"]) == 0
+    if not (qa_dir / "geo_qa.jsonl").exists():
+        assert geovla(["qa", "build", "--scenes", str(scene_dir), "--out", str(qa_dir), "--n", str(samples),
+                       "--seed", str(seed)]) == 0
+    return GeoQADataset(qa_dir)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--work", default="runs/pretrain_tiny")
+    ap.add_argument("--scenes", type=int, default=300)
+    ap.add_argument("--samples", type=int, default=600)
+    ap.add_argument("--synthetic", action="store_true", help="drawn road views instead of Geo-QA from maps")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch CPU threads (1 is fastest on a small shared machine: no oversubscription)")
+    ap.add_argument("overrides", nargs="*", help="config overrides, e.g. max_steps=120 optim.lr=1e-3")
+    args = ap.parse_args()
+
+    import torch
+
+    torch.set_num_threads(args.threads)
+    from geovla_adapter_hf import build_tiny_backbone
+    from geovla_core.recipe.config import load_config
+    from geovla_core.recipe.stage1 import pretrain
+
+    work = Path(args.work)
+    cfg = load_config(str(files("geovla_core") / "configs" / "pretrain_tiny.yaml"), args.overrides)
+    t0 = time.perf_counter()
+    if args.synthetic:
+        from geovla_core.recipe.synthetic import make_synthetic_geoqa
+
+        dataset, source = make_synthetic_geoqa(args.samples, seed=cfg.seed), "synthetic drawn roads"
+    else:
+        dataset, source = geoqa_from_maps(work, args.scenes, args.samples, cfg.seed), "Geo-QA from the bundled maps"
+    items = [dataset[i] for i in range(len(dataset))]  # decode the images once
+    print(f"data: {len(items)} samples ({source}), {len({d['text'] for d in items})} distinct answers, "
+          f"image {items[0]['image'].shape}, {time.perf_counter() - t0:.0f} s")
+
+    corpus = [d["question"] for d in items] + [d["answer"] for d in items]
+    backbone = build_tiny_backbone("llava", corpus=corpus, seed=cfg.seed, image_size=96)
+    n_params = sum(p.numel() for p in backbone.parameters())
+    print(f"backbone: tiny LLaVA (CLIP 2x64 + Llama 2x128, 96x96 images), {n_params / 1e6:.2f} M parameters")
+    torch.manual_seed(cfg.seed)
+    t1 = time.perf_counter()
+    result = pretrain(backbone, items, cfg, work / "stage1")
+    minutes = (time.perf_counter() - t1) / 60
+    b, a = result.eval_before, result.eval_after
+    print(f"\nstage 1: {result.steps} steps, batch {cfg.data.batch_size}, {minutes:.1f} min on CPU, "
+          f"{result.trainable_parameters} trainable parameters (LoRA + heads)")
+    print(f"held-out ({cfg.data.eval_size} samples) image->text retrieval: {b['i2t_acc']:.3f} -> {a['i2t_acc']:.3f} "
+          f"(chance {a['chance']:.3f}); text->image {b['t2i_acc']:.3f} -> {a['t2i_acc']:.3f}")
+    print(f"held-out QA loss (per answer token): {b['qa_loss']:.3f} -> {a['qa_loss']:.3f}")
+    steps = [r for r in result.history if "loss" in r]
+    print("train curve (step: L_con, L_qa):", ", ".join(f"{r['step']}: {r['l_con']:.2f}, {r['l_qa']:.2f}"
+                                                       for r in steps[:: max(1, len(steps) // 8)]))
+    evals = [(r["step"], r["eval"]["i2t_acc"]) for r in result.history if "eval" in r]
+    if evals:
+        print("held-out i2t during training:", ", ".join(f"step {s}: {v:.3f}" for s, v in evals))
+    (work / "result.json").write_text(json.dumps({"source": source, "before": b, "after": a, "steps": result.steps,
+                                                  "minutes": minutes}, indent=2) + "\n", encoding="utf-8")
+    print(f"Phi* (merged) in {result.merged_dir}, adapter in {result.adapter_dir}")
+
+
+if __name__ == "__main__":
+    main()
