@@ -14,7 +14,8 @@ beyond it, possibly behind border strips, and a road border otherwise. When mark
 
 Roads inside a junction (``junction != -1``) give lanes with ``in_intersection`` and one
 :class:`Intersection` per junction (member lanes, incoming lanes per incoming road; its polygon
-is the union of its lanes, filled in by the map).
+is the union of its lanes, filled in by the map). Objects of type ``crosswalk`` become
+:class:`Crosswalk` polygons (:mod:`geovla_plugin_opendrive.objects`).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from geovla_core.maps import (
     RoadMap,
 )
 from geovla_plugin_opendrive._xml import Ctx, parse_root
+from geovla_plugin_opendrive.objects import read_crosswalks
 from geovla_plugin_opendrive.roads import (
     KEPT_TYPES,
     RoadRec,
@@ -171,11 +173,13 @@ def read_opendrive(path: Path, resolution: float = 0.5) -> RoadMap:
     ctx = Ctx(Path(path))
     root = parse_root(ctx.path)
     roads: dict[str, RoadRec] = {}
+    crosswalks = []
     for road_el in root.iterfind("road"):
         road = read_road(road_el, ctx)
         if road.id in roads:
             raise ctx.error(road_el, f"road {road.id}", "duplicate road id")
         roads[road.id] = road
+        crosswalks += read_crosswalks(road_el, road, ctx)
     if not roads:
         raise MapError(f"{ctx.path}: no <road> elements")
     junction_ids, connections = _connections(root, ctx)
@@ -213,11 +217,14 @@ def read_opendrive(path: Path, resolution: float = 0.5) -> RoadMap:
                 centre = geo.points(0.5 * (t_in + t_out))
                 pb, ps = geo.points(big[0]), geo.points(small[0])
                 fwd = forward(road, lid)
-                if fwd:
-                    left, right = LaneBoundary(pb, big[1]), LaneBoundary(ps, small[1])
-                else:
-                    left, right = LaneBoundary(ps[::-1], small[1]), LaneBoundary(pb[::-1], big[1])
-                    centre = centre[::-1]
+                try:
+                    if fwd:
+                        left, right = LaneBoundary(pb, big[1]), LaneBoundary(ps, small[1])
+                    else:
+                        left, right = LaneBoundary(ps[::-1], small[1]), LaneBoundary(pb[::-1], big[1])
+                        centre = centre[::-1]
+                except ValueError as exc:
+                    raise MapError(f"{ctx.path}: road {road.id}, laneSection {sec.index}, lane {lid}: {exc}") from None
                 kept[(road.id, sec.index, lid)] = dict(
                     centerline=centre, left=left, right=right, lane_type=lane.lane_type,
                     speed_limit=_speed(road, sec, lane), drivable=lane.drivable, road_id=road.id,
@@ -284,4 +291,4 @@ def read_opendrive(path: Path, resolution: float = 0.5) -> RoadMap:
         geo_ref = header.findtext("geoReference")
         if geo_ref and geo_ref.strip():
             meta["geo_reference"] = geo_ref.strip()
-    return RoadMap(ctx.path.stem, "opendrive", str(ctx.path), lanes, intersections, metadata=meta)
+    return RoadMap(ctx.path.stem, "opendrive", str(ctx.path), lanes, intersections, crosswalks, metadata=meta)

@@ -26,6 +26,12 @@ from geovla_plugin_opendrive._xml import Ctx
 __all__ = ["ReferenceLine", "Segment", "read_plan_view"]
 
 _FINE_STEP = 0.02  # m, integration / inversion grid for the numeric geometry kinds
+_MAX_FINE = 200_000  # at most this many grid points per geometry (coarser steps beyond 4 km)
+MAX_LENGTH = 100_000.0  # m: a longer geometry record is not a road but a broken number
+
+
+def _grid_size(length: float) -> int:
+    return min(max(int(np.ceil(length / _FINE_STEP)), 8), _MAX_FINE) + 1
 
 
 @dataclass(frozen=True)
@@ -68,7 +74,7 @@ class Segment:
 def _integrate_heading(theta, ds: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position along a curve with heading ``theta(t)`` (arc-length parametrised), by cumulative
     midpoint-rule integration on a fine grid, interpolated at ``ds``."""
-    n = max(int(np.ceil(length / _FINE_STEP)), 8) + 1
+    n = _grid_size(length)
     t = np.linspace(0.0, length, n)
     # midpoint headings make the trapezoid second-order exact in position
     tm = 0.5 * (t[1:] + t[:-1])
@@ -82,7 +88,7 @@ def _integrate_heading(theta, ds: np.ndarray, length: float) -> tuple[np.ndarray
 def _poly3_local(params: tuple[float, ...], ds: np.ndarray, length: float):
     a, b, c, d = params
     # arc length of (u, v(u)) is >= u, so u in [0, length] covers the whole segment
-    n = max(int(np.ceil(length / _FINE_STEP)), 8) + 1
+    n = _grid_size(length)
     u = np.linspace(0.0, length, n)
     dv = b + 2 * c * u + 3 * d * u * u
     speed = np.sqrt(1.0 + dv * dv)
@@ -94,7 +100,7 @@ def _poly3_local(params: tuple[float, ...], ds: np.ndarray, length: float):
 
 def _param_poly3_local(params: tuple[float, ...], ds: np.ndarray, length: float):
     au, bu, cu, du, av, bv, cv, dv, p_max = params
-    n = max(int(np.ceil(length / _FINE_STEP)), 8) + 1
+    n = _grid_size(length)
     p = np.linspace(0.0, p_max, n)
     dup = bu + 2 * cu * p + 3 * du * p * p
     dvp = bv + 2 * cv * p + 3 * dv * p * p
@@ -156,8 +162,8 @@ def read_plan_view(road: etree._Element, owner: str, road_length: float, ctx: Ct
         s = ctx.num(geo, "s", owner)
         x, y, hdg = ctx.num(geo, "x", owner), ctx.num(geo, "y", owner), ctx.num(geo, "hdg", owner)
         length = ctx.num(geo, "length", owner)
-        if length < 0:
-            raise ctx.error(geo, owner, f"negative geometry length {length}")
+        if length < 0 or length > MAX_LENGTH:
+            raise ctx.error(geo, owner, f"geometry length {length} outside [0, {MAX_LENGTH:.0f}] m")
         if length == 0.0:
             continue  # a zero-length record contributes nothing to the line
         kinds = [c for c in geo if isinstance(c.tag, str)]

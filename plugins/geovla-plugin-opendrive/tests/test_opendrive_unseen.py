@@ -67,6 +67,11 @@ def unseen_xodr() -> str:
     <right>{_lane(-1, W35, "broken", pred=-1, succ=-1)}{_lane(-2, W325, "broken", pred=-2, succ=-2)}{_lane(-3, 'a="0" b="0.0875" c="0" d="0"', "solid", succ=-3)}</right>
    </laneSection>
   </lanes>
+  <objects>
+   <object type="crosswalk" id="7" s="30" t="0" hdg="0" length="4" width="14"/>
+   <object type="crosswalk" id="8" s="40" t="0"><outline><cornerRoad s="40" t="-7"/><cornerRoad s="43" t="-7"/><cornerRoad s="43" t="4"/><cornerRoad s="40" t="4"/></outline></object>
+   <object type="pole" id="9" s="10" t="5"/>
+  </objects>
   <userData code="ignored"/>
  </road>
  <road id="20" junction="-1" length="50">
@@ -106,6 +111,14 @@ def test_unseen_map_topology(unseen) -> None:
     assert m.lanes["10:0:-1"].speed_limit == pytest.approx(80 / 3.6)
     assert boundary_line_types(m, "10:0:-1") == (LineType.SOLID, LineType.DASHED)
     assert m.lanes["10:0:-2"].right.line_type is LineType.SOLID  # its own outer mark, "solid"
+
+
+def test_unseen_map_crosswalks(unseen) -> None:
+    cw = unseen.crosswalks
+    assert sorted(cw) == ["10:7", "10:8"]  # the pole is not a crosswalk
+    # 4 m along the road x 14 m across, centred on the reference line at s=30 (the straight part)
+    assert cw["10:7"].polygon.bounds == pytest.approx((28.0, -7.0, 32.0, 7.0), abs=1e-6)
+    assert cw["10:8"].polygon.area == pytest.approx(3 * 11, rel=1e-6)
 
 
 def test_unseen_map_geometry(unseen) -> None:
