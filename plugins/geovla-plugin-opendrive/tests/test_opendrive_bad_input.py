@@ -63,9 +63,10 @@ def test_truncated_file(tmp_path: Path) -> None:
          r"road 1: <planView> has no geometry"),
         (road().replace('id="-1" type="driving"', 'id="2" type="driving"'), r"lane id 2 on the wrong side"),
         ("", r"no <road> elements"),
+        (road().replace('length="30">', 'length="1e308">'), r"road 1, <geometry> \(line \d+\): geometry length 1e\+308 outside"),
     ],
     ids=["missing-road", "missing-junction", "missing-connecting-road", "unknown-geometry", "nan-text", "nan", "empty-geometry",
-         "no-width", "duplicate-road", "empty-planview", "wrong-side", "no-roads"],
+         "no-width", "duplicate-road", "empty-planview", "wrong-side", "no-roads", "huge-length"],
 )  # fmt: skip
 def test_errors_name_file_and_element(tmp_path: Path, body: str, pattern: str) -> None:
     p = write(tmp_path, body)
