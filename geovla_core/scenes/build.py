@@ -125,10 +125,9 @@ def iter_scenes(cfg: BuildConfig) -> tuple[int, Iterable[list[Scene]], dict[str,
     if cfg.include_logged:
         for p in maps:
             k = min(_count_logged(p, cfg.logged_stride_s), cfg.n - n_logged)
-            if k > 0:
-                for c in range(0, k, CHUNK):
-                    tasks.append(("logged", str(p), names[p], _split_of(p, names[p], cfg.holdout), cfg.seed,
-                                  list(range(c, min(c + CHUNK, k))), cfg.camera, cfg.generator, cfg.logged_stride_s))
+            if k > 0:  # one task per map: its logged scenes share the track set
+                tasks.append(("logged", str(p), names[p], _split_of(p, names[p], cfg.holdout), cfg.seed,
+                              list(range(k)), cfg.camera, cfg.generator, cfg.logged_stride_s))
                 n_logged += k
     n_gen = cfg.n - n_logged
     per_map = [n_gen // len(maps) + (1 if i < n_gen % len(maps) else 0) for i in range(len(maps))]

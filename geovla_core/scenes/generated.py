@@ -168,7 +168,7 @@ def generate_scene(rmap: RoadMap, map_ref: MapRef, token: str, rng: np.random.Ge
     if maneuver == "straight":
         s_anchor = s_event
     else:
-        s_anchor = s_event - rng.uniform(0.0, 15.0)
+        s_anchor = s_event - rng.uniform(-6.0, 12.0)  # the maneuver starts just ahead (or has just begun)
     k_guess = int(np.clip(s_anchor // STEP_M, 0, len(v_des) - 1))
     standstill = rng.random() < cfg.standstill_prob
     v_init = 0.0 if standstill else float(v_des[k_guess] * rng.uniform(0.75, 1.0))

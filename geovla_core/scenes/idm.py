@@ -5,7 +5,8 @@ profile: the lane's speed limit (or a default) times a personal factor, capped s
 ``v^2 * |curvature|`` stays below a comfortable bound, and lowered ahead of curves so the vehicle can
 brake into them at a comfortable deceleration. The leader of a vehicle is the nearest other vehicle
 whose box centre lies within half the two widths of its path ahead (so cars merging in, crossing an
-intersection or already on the same lane are all seen). Vectorised over vehicles x look-ahead samples.
+intersection or already on the same lane are all seen); of two vehicles that see each other, the one
+nearer to the conflict goes first. Vectorised over vehicles x look-ahead samples.
 """
 
 from __future__ import annotations
@@ -134,6 +135,12 @@ def simulate(vehicles: list[Vehicle], steps: int, dt: float, params: IDMParams =
         lead = np.argmin(gap, axis=1)
         g = gap[rows, lead]
         has = np.isfinite(g)
+        # two vehicles that each see the other ahead are converging on a conflict point (junction,
+        # merge): the one nearer to it goes first, the other yields (else both would wait forever)
+        mutual = has & has[lead] & (lead[lead] == rows)
+        goes_first = mutual & ((g < g[lead]) | ((g == g[lead]) & (rows < lead)))
+        has = has & ~goes_first
+        g = np.where(has, g, np.inf)
         dh = h_now[lead] - heading[rows[:, None], idx][rows, first[rows, lead]]
         v_lead = np.maximum(v[lead] * np.cos(dh), 0.0)
         v0 = np.maximum(vdes[rows, np.clip(np.rint(s / STEP_M).astype(int), 0, klen - 1)], 0.0)

@@ -7,7 +7,8 @@ Marking rules (maps often leave line types unknown):
 * an ``unknown`` boundary between two same-direction lanes is drawn dashed, between opposite-direction
   lanes solid; inside intersections unknown boundaries are not drawn;
 * the outer edges of the road come from :attr:`RoadMap.road_edges`: ``curb`` and ``road_border`` edges
-  are drawn as curb / border strips, ``solid`` / ``dashed`` edges as markings;
+  are drawn as curb / border strips, ``solid`` / ``dashed`` edges as markings (junction lanes, which
+  ``road_edges`` leaves out, paint their explicitly typed outer lines themselves);
 * a boundary shared by two lanes is drawn once.
 """
 
@@ -134,8 +135,8 @@ def _marking_type(rmap: RoadMap, lane, side: str) -> LineType | None:
     nb = lane.left_neighbor if side == "left" else lane.right_neighbor
     same = lane.left_same_direction if side == "left" else lane.right_same_direction
     t = bound.line_type
-    if nb is None:
-        return None  # an outer edge: painted from road_edges
+    if nb is None:  # an outer edge: painted from road_edges, which leaves out junction lanes
+        return t if lane.in_intersection and t in (LineType.SOLID, LineType.DASHED) else None
     # drawn once: the right bound of a lane equals the left bound of its same-direction right neighbour;
     # of two opposite lanes sharing a left bound, the smaller id paints it
     if side == "right" and same:
