@@ -87,11 +87,17 @@ def _heading(points: np.ndarray, at_end: bool) -> float:
 
 
 class _UnionFind:
+    """Union-find whose sets carry labels (the incoming group a lane belongs to): two sets with
+    different labels are never joined, since the map itself says they are different arms."""
+
     def __init__(self) -> None:
         self.parent: dict[str, str] = {}
+        self.label: dict[str, int | None] = {}
 
-    def add(self, a: str) -> None:
-        self.parent.setdefault(a, a)
+    def add(self, a: str, label: int | None = None) -> None:
+        if a not in self.parent:
+            self.parent[a] = a
+            self.label[a] = label
 
     def find(self, a: str) -> str:
         while self.parent[a] != a:
@@ -101,8 +107,14 @@ class _UnionFind:
 
     def union(self, a: str, b: str) -> None:
         ra, rb = self.find(a), self.find(b)
-        if ra != rb:
-            self.parent[max(ra, rb)] = min(ra, rb)
+        if ra == rb:
+            return
+        la, lb = self.label[ra], self.label[rb]
+        if la is not None and lb is not None and la != lb:
+            return
+        root, child = min(ra, rb), max(ra, rb)
+        self.parent[child] = root
+        self.label[root] = la if la is not None else lb
 
 
 def _close(a: tuple[np.ndarray, float], b: tuple[np.ndarray, float]) -> bool:
@@ -112,7 +124,8 @@ def _close(a: tuple[np.ndarray, float], b: tuple[np.ndarray, float]) -> bool:
 def count_arms(rmap: RoadMap, junction_id: str) -> int:
     """Number of roads meeting at the junction (see the module docstring for the grouping).
 
-    Entering lanes (and CommonRoad incoming groups) define arms first. Each leaving lane is then
+    Entering lanes (and the map's incoming groups, which are never merged with each other) define
+    arms first. Each leaving lane is then
     followed along its straightest successors (up to 6 lanes, since some maps split the crossing into
     several lanes) until one lies on the road of a known arm; a leaving lane that never does is
     grouped by direction and distance, and forms a new (exit-only) arm if it matches nothing.
@@ -131,8 +144,9 @@ def count_arms(rmap: RoadMap, junction_id: str) -> int:
         c = rmap.lanes[lid].centerline
         geo[lid] = (c[-1], _heading(c, True) + np.pi)
     uf = _UnionFind()
+    group = {p: g for g, arm in enumerate(incoming) for p in arm}
     for lid in geo:
-        uf.add(lid)
+        uf.add(lid, group.get(lid))
     for arm in incoming:
         for p in arm[1:]:
             uf.union(arm[0], p)

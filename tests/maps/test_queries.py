@@ -148,3 +148,10 @@ def test_ego_context_bundles_everything(road3):
     assert set(ctx.manoeuvres.names()) == {"straight", "lane_change_left", "lane_change_right"}
     off = ego_context(road3, (20.0, 80.0, 0.0))
     assert off.match is None and off.position is None
+
+
+def test_shallow_ramp_stays_its_own_arm():
+    # arms west and 17 degrees off west: close and nearly parallel, but the map's incoming groups
+    # say they are different roads (a motorway merge), so the junction has three arms
+    m = sy.junction((0.0, np.pi, np.pi - 0.3), radius=10.0)
+    assert next_intersection(m, "in0", 0.0).arms == 3
