@@ -150,6 +150,7 @@ def test_ego_context_bundles_everything(road3):
     assert off.match is None and off.position is None
 
 
+@pytest.mark.filterwarnings("ignore::geovla_core.maps.MapWarning")  # the hairpin connector c2_1 is repaired
 def test_shallow_ramp_stays_its_own_arm():
     # arms west and 17 degrees off west: close and nearly parallel, but the map's incoming groups
     # say they are different roads (a motorway merge), so the junction has three arms
