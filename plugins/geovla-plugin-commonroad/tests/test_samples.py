@@ -117,3 +117,17 @@ def test_zam_tutorial_and_source_object(samples):
     m = src.load(p)
     assert len(m.lanes) == 3 and len(src.load_tracks(p)) == 1
     assert m.total_lane_length == pytest.approx(597.0, abs=0.5)
+
+
+@pytest.mark.parametrize("name", ["USA_US101-4_1_T-1", "DEU_A9-3_1_T-1", "USA_Peach-4_8_T-1"])
+def test_logged_vehicles_drive_in_lanes_and_the_ego_view_agrees(samples, name):
+    m, tracks = read_roadmap(samples[name]), read_tracks(samples[name])
+    states = [(float(x), float(y), float(h)) for t in tracks for (x, y), h in zip(t.xy, t.heading)]
+    matched = [ego_lane(m, p) for p in states]
+    assert sum(bool(x and x.inside) for x in matched) >= 0.95 * len(states)
+    pose, match = next((p, x) for p, x in zip(states, matched) if x is not None)
+    view = m.view(pose, 40.0)
+    in_view = ego_lane(view, (0.0, 0.0, 0.0))
+    assert in_view.lane_id == match.lane_id
+    assert in_view.lateral_offset == pytest.approx(match.lateral_offset, abs=1e-6)
+    assert in_view.s + view.lanes[match.lane_id].attributes["s_offset"] == pytest.approx(match.s, abs=1e-6)
