@@ -21,7 +21,7 @@ from typing import Any, Mapping
 import torch
 from safetensors.torch import load_file, save_file
 
-from geovla_core import ConfigError, GeovlaError, ValidationError, __version__, get_registry
+from geovla_core import ConfigError, ValidationError, __version__, get_registry
 
 PLANNER_FILE = "geovla_planner.json"
 BACKBONE_FILE = "geovla_backbone.json"
@@ -104,7 +104,7 @@ def read_planner(directory: str | os.PathLike, name: str) -> tuple[dict[str, Any
             raise ConfigError(f"{marker}: field '{key}' is missing")
     try:
         state = load_file(str(root / WEIGHTS_FILE))
-    except (OSError, GeovlaError, Exception) as exc:  # safetensors raises its own error types
+    except Exception as exc:  # OSError, or safetensors' own error types for a corrupt file
         raise ConfigError(f"{root / WEIGHTS_FILE}: cannot read decoder weights ({exc})") from None
     backbone_dir = root / info["backbone"] if info.get("backbone") else None
     return info, state, backbone_dir

@@ -34,7 +34,13 @@ class DynVLAPlanner(VLAPlanner):
         """Load a saved planner; ``backbone`` overrides (or supplies, if none was saved) the backbone."""
         info, state, backbone_dir = hub.read_planner(directory, NAME)
         config = DynVLAConfig.from_dict(info["decoder"], where=f"{Path(directory) / hub.PLANNER_FILE} field 'decoder'")
-        tokenizer = FASTActionTokenizer.load(Path(directory) / TOKENIZER_FILE, config)
+        tok_file = Path(directory) / TOKENIZER_FILE
+        if not tok_file.is_file():
+            raise ConfigError(f"{tok_file}: the action tokenizer of the saved planner is missing")
+        try:
+            tokenizer = FASTActionTokenizer.load(tok_file, config)
+        except Exception as exc:  # tokenizers raises plain Exceptions on malformed JSON
+            raise ConfigError(f"{tok_file}: cannot read the action tokenizer ({exc})") from None
         if backbone is None:
             if backbone_dir is None:
                 raise ConfigError(f"{directory}: the backbone was not saved with the planner; pass backbone=...")

@@ -125,3 +125,16 @@ def test_plugin_registers_the_planner_through_the_hook():
 def test_original_sizes_are_accepted_by_config():
     cfg = DynVLAConfig.original()
     assert (cfg.d_model, cfg.num_layers, cfg.vocab_size) == (4096, 32, 2048)
+
+
+def test_corrupt_saved_files_name_the_file(backbone, tmp_path):
+    planner = build_planner({"backbone": backbone, **TINY})
+    planner.save_pretrained(tmp_path / "p", save_backbone=False)
+    with pytest.raises(ConfigError, match="backbone was not saved"):
+        DynVLAPlanner.from_pretrained(tmp_path / "p")
+    (tmp_path / "p" / "action_tokenizer.json").write_text("{not json")
+    with pytest.raises(ConfigError, match="action_tokenizer.json"):
+        DynVLAPlanner.from_pretrained(tmp_path / "p", backbone=backbone)
+    (tmp_path / "p" / "decoder.safetensors").write_bytes(b"garbage")
+    with pytest.raises(ConfigError, match="decoder.safetensors"):
+        DynVLAPlanner.from_pretrained(tmp_path / "p", backbone=backbone)
