@@ -146,3 +146,13 @@ def test_through_the_hook_and_cli(cr, write_xml, monkeypatch, capsys, samples, t
     finally:
         reset_plugin_manager()
     assert plugin_module.geovla_api == ">=1.0,<2"
+
+
+def test_crosswalk_lanelets_become_crosswalks(cr, write_xml):
+    road = cr.lanelet(1, [[0, 3.5], [50, 3.5]], [[0, 0], [50, 0]], extra="<laneletType>urban</laneletType>")
+    walk = cr.lanelet(2, [[20, -2], [20, 6]], [[23, -2], [23, 6]],
+                      extra="<laneletType>crosswalk</laneletType><laneletType>urban</laneletType>")
+    m = read_roadmap(write_xml(road + walk))
+    assert list(m.crosswalks) == ["2"] and m.crosswalks["2"].polygon.area == pytest.approx(24.0)
+    assert not m.lanes["2"].drivable and m.lanes["2"].attributes["lanelet_types"] == ["crosswalk", "urban"]
+    assert m.drivable_area.area == pytest.approx(50 * 3.5)
