@@ -124,7 +124,7 @@ class FactSpec:
         return None if best is None else best[1]
 
     def _extract_count(self, clause: str, anchor: int) -> int | None:
-        rx = rf"\b(\w+)\s+(?:(?:other|more|separate|distinct|moving|parked|stationary|driving|travel|marked|"
+        rx = r"\b(\w+)\s+(?:(?:other|more|separate|distinct|moving|parked|stationary|driving|travel|marked|"
         rx += rf"through|lanes?\s+of|agents?,?)\s+)*(?:{self.nouns})\b"
         found = None
         for m in re.finditer(rx, clause, re.IGNORECASE):
