@@ -56,6 +56,21 @@ def time_plans(planners: dict, inputs, calls: int) -> dict[str, list[float]]:
     return times
 
 
+@torch.no_grad()
+def mean_tokens(planner, inputs) -> float:
+    """Mean number of action tokens a DynVLA planner decodes per input (+1 for the decoding step of <EOA>)."""
+    from geovla_core import images_to_tensor, stack_inputs
+
+    counts = []
+    for x in inputs:
+        b = stack_inputs([x])
+        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts([x]))
+        ids = planner.decoder.generate(feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]),
+                                       torch.from_numpy(b["command"]))
+        counts.append(len(ids[0]))
+    return float(np.mean(counts))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=40)
@@ -86,7 +101,7 @@ def main() -> None:
     sizes = {"dynvla": dict(d_model=128, num_layers=2, num_heads=4, ffn_dim=512),
              "recogdrive": dict(d_model=128, num_layers=4, num_heads=4)}
     print("\ninference latency of plan() (one input), median over calls")
-    print(f"{'planner':<12}{'baseline ms':>13}{'geo-vla ms':>12}{'ratio':>8}")
+    print(f"{'planner':<12}{'baseline ms':>13}{'geo-vla ms':>12}{'ratio':>8}   notes")
     for name, size in sizes.items():
         factory = get_registry("planner").get(name)
         torch.manual_seed(0)
@@ -95,7 +110,11 @@ def main() -> None:
         geo.decoder.load_state_dict(baseline.decoder.state_dict())  # same decoder weights and sizes
         times = time_plans({"baseline": baseline, "geo": geo}, inputs, args.calls)
         b, g = statistics.median(times["baseline"]) * 1e3, statistics.median(times["geo"]) * 1e3
-        print(f"{name:<12}{b:>13.2f}{g:>12.2f}{g / b:>8.3f}")
+        note = ""
+        if name == "dynvla":  # autoregressive: cost follows the number of tokens each one decodes
+            tb, tg = (mean_tokens(p, inputs[: args.calls]) for p in (baseline, geo))
+            note = f"   tokens/plan {tb:.2f} vs {tg:.2f}; per token {b / tb:.2f} vs {g / tg:.2f} ms"
+        print(f"{name:<12}{b:>13.2f}{g:>12.2f}{g / b:>8.3f}{note}")
 
     print(f"\nstage 2 throughput ({args.samples} samples, {args.epochs} epochs, batch 16, recogdrive decoder)")
     print(f"{'mode':<14}{'train samples/s':>16}{'cache build s':>15}{'cache MB':>10}{'end-to-end s':>14}")
