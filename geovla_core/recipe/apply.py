@@ -15,9 +15,10 @@ Config keys: ``output_dir``, ``pretrain`` (a stage-1 config) and ``finetune`` (a
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from ..errors import ConfigError, ValidationError
 from ..planner import check_planner

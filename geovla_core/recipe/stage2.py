@@ -17,9 +17,10 @@ import hashlib
 import json
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Optional, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -40,7 +41,7 @@ Callback = Callable[[int, dict[str, Any]], None]
 @dataclass
 class CacheSettings:
     enabled: bool = False
-    dir: Optional[str] = None  # default: <output_dir>/feature_cache
+    dir: str | None = None  # default: <output_dir>/feature_cache
     reuse: bool = True  # reuse a complete cache built for the same backbone weights and data
 
 
@@ -48,7 +49,7 @@ class CacheSettings:
 class Stage2Config:
     seed: int = 0
     epochs: int = 10
-    max_steps: Optional[int] = None  # optimiser steps; overrides epochs
+    max_steps: int | None = None  # optimiser steps; overrides epochs
     batch_size: int = 16
     encode_batch_size: int = 32  # backbone forward passes when building the cache
     device: str = "auto"
@@ -61,7 +62,7 @@ class Stage2Config:
         lr=1e-4, weight_decay=1e-4, betas=[0.9, 0.95], warmup_steps=0, grad_clip=1.0))
     cache: CacheSettings = field(default_factory=CacheSettings)
 
-    def validate(self) -> "Stage2Config":
+    def validate(self) -> Stage2Config:
         checks = [(self.epochs >= 1 or self.max_steps, "epochs must be >= 1"),
                   (self.max_steps is None or self.max_steps >= 1, "max_steps must be >= 1"),
                   (self.batch_size >= 1, "batch_size must be >= 1"),
@@ -74,7 +75,7 @@ class Stage2Config:
         return self
 
 
-def load_stage2_config(source: "str | Path | dict | Stage2Config | None" = None,
+def load_stage2_config(source: str | Path | dict | Stage2Config | None = None,
                        overrides: Sequence[str] = ()) -> Stage2Config:
     """A validated :class:`Stage2Config` from a YAML path, a dict (or OmegaConf node) or a config, plus dotlist overrides."""
     from omegaconf import DictConfig, OmegaConf

@@ -9,8 +9,19 @@ import pytest
 import torch
 from torch import nn
 
-from geovla_core import (BackboneOutput, Command, ConfigError, DatasetError, EgoState, LoraTargets, PlanningInput,
-                         Trajectory, VLAPlanner, images_to_tensor, stack_inputs)
+from geovla_core import (
+    BackboneOutput,
+    Command,
+    ConfigError,
+    DatasetError,
+    EgoState,
+    LoraTargets,
+    PlanningInput,
+    Trajectory,
+    VLAPlanner,
+    images_to_tensor,
+    stack_inputs,
+)
 from geovla_core.recipe.feature_cache import FeatureCache
 from geovla_core.recipe.lora import FrozenParameterError
 from geovla_core.recipe.stage2 import finetune, load_stage2_config

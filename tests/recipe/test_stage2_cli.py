@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import types
+from importlib import util as _u
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +15,6 @@ from safetensors.torch import load_file, save_file
 
 from geovla_core import VLAPlanner, hookimpl, register_plugin, unregister_plugin
 from geovla_core.cli.main import main
-
-from importlib import util as _u
 
 _spec = _u.spec_from_file_location("_stage2_parts", Path(__file__).with_name("test_stage2.py"))
 _parts = _u.module_from_spec(_spec)

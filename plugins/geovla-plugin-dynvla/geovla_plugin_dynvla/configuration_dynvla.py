@@ -7,8 +7,9 @@ autoregressive decoder and a 2048-token FAST vocabulary).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 from geovla_core import ConfigError
 
@@ -75,7 +76,7 @@ class DynVLAConfig:
         return d
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None, where: str = "dynvla config") -> "DynVLAConfig":
+    def from_dict(cls, data: Mapping[str, Any] | None, where: str = "dynvla config") -> DynVLAConfig:
         data = dict(data or {})
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
@@ -87,7 +88,7 @@ class DynVLAConfig:
             raise ConfigError(f"{where}: {exc}") from None
 
     @classmethod
-    def original(cls, **overrides: Any) -> "DynVLAConfig":
+    def original(cls, **overrides: Any) -> DynVLAConfig:
         """The published scale: an 8B-class decoder (Emu3: d 4096, 32 layers, 32 heads) and 2048 FAST tokens."""
         sizes = dict(d_model=4096, num_layers=32, num_heads=32, ffn_dim=14336, vocab_size=2048)
         return cls(**{**sizes, **overrides})

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from geovla_core import ConfigError, VLAPlanner
 
@@ -30,7 +31,7 @@ class DynVLAPlanner(VLAPlanner):
                                 save_backbone, {TOKENIZER_FILE: tok})
 
     @classmethod
-    def from_pretrained(cls, directory: str | os.PathLike, backbone: Any = None) -> "DynVLAPlanner":
+    def from_pretrained(cls, directory: str | os.PathLike, backbone: Any = None) -> DynVLAPlanner:
         """Load a saved planner; ``backbone`` overrides (or supplies, if none was saved) the backbone."""
         info, state, backbone_dir = hub.read_planner(directory, NAME)
         config = DynVLAConfig.from_dict(info["decoder"], where=f"{Path(directory) / hub.PLANNER_FILE} field 'decoder'")

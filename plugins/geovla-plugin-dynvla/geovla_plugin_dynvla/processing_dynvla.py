@@ -113,7 +113,7 @@ class FASTActionTokenizer:
         self.tokenizer.save(str(path))
 
     @classmethod
-    def load(cls, path: str | Path, config: DynVLAConfig) -> "FASTActionTokenizer":
+    def load(cls, path: str | Path, config: DynVLAConfig) -> FASTActionTokenizer:
         return cls(config, Tokenizer.from_file(str(path)))
 
 

@@ -3,11 +3,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from geovla_plugin_dynvla import DynVLAConfig, DynVLAPlanner, FASTActionTokenizer, build_planner, synthetic_trajectories
+from geovla_plugin_dynvla import plugin as dynvla_plugin
 
 from geovla_core import ConfigError, Trajectory, check_planner, get_registry, images_to_tensor, stack_inputs
 from geovla_core.plugins import GeovlaPluginManager
-from geovla_plugin_dynvla import DynVLAConfig, DynVLAPlanner, FASTActionTokenizer, build_planner, synthetic_trajectories
-from geovla_plugin_dynvla import plugin as dynvla_plugin
 
 TINY = dict(d_model=64, num_layers=2, num_heads=4, ffn_dim=128, vocab_size=700, max_coefficient=300)
 

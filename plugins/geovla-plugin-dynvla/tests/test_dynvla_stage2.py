@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from geovla_plugin_dynvla import build_planner
 
 from geovla_core import get_registry
 from geovla_core.recipe.stage2 import finetune
-from geovla_plugin_dynvla import build_planner
 
 SIZES = dict(d_model=64, num_layers=2, num_heads=4)
 

@@ -6,5 +6,14 @@ from .planner_recogdrive import ReCogDrivePlanner, build_planner
 from .processing_recogdrive import TrajectoryNormalizer, ego_status
 from .scheduling_recogdrive import DDIMScheduler, cosine_betas
 
-__all__ = ["DDIMScheduler", "ReCogDriveConfig", "ReCogDriveDecoder", "ReCogDrivePlanner", "TARGET_RANGES",
-           "TrajectoryNormalizer", "build_planner", "cosine_betas", "ego_status"]
+__all__ = [
+           "TARGET_RANGES",
+           "DDIMScheduler",
+           "ReCogDriveConfig",
+           "ReCogDriveDecoder",
+           "ReCogDrivePlanner",
+           "TrajectoryNormalizer",
+           "build_planner",
+           "cosine_betas",
+           "ego_status",
+]

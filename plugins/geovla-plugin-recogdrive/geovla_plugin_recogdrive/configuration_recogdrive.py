@@ -7,8 +7,9 @@ Defaults are tiny (CPU tests); :meth:`ReCogDriveConfig.original` gives the publi
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
 from geovla_core import ConfigError
 
@@ -60,7 +61,7 @@ class ReCogDriveConfig:
 
     @property
     def swiglu_dim(self) -> int:
-        return self.ffn_dim or max(8, int(round(self.d_model * 8 / 3 / 8)) * 8)
+        return self.ffn_dim or max(8, round(self.d_model * 8 / 3 / 8) * 8)
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -68,7 +69,7 @@ class ReCogDriveConfig:
         return d
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None, where: str = "recogdrive config") -> "ReCogDriveConfig":
+    def from_dict(cls, data: Mapping[str, Any] | None, where: str = "recogdrive config") -> ReCogDriveConfig:
         data = dict(data or {})
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
@@ -80,6 +81,6 @@ class ReCogDriveConfig:
             raise ConfigError(f"{where}: {exc}") from None
 
     @classmethod
-    def original(cls, **overrides: Any) -> "ReCogDriveConfig":
+    def original(cls, **overrides: Any) -> ReCogDriveConfig:
         """The published small planner: D 384 (8 heads x 48), 16 DiT blocks, 100/5 DDIM steps."""
         return cls(**{**dict(d_model=384, num_layers=16, num_heads=8), **overrides})

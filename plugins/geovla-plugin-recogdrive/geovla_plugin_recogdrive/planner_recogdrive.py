@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from geovla_core import ConfigError, VLAPlanner
 
@@ -27,7 +28,7 @@ class ReCogDrivePlanner(VLAPlanner):
                                 save_backbone)
 
     @classmethod
-    def from_pretrained(cls, directory: str | os.PathLike, backbone: Any = None) -> "ReCogDrivePlanner":
+    def from_pretrained(cls, directory: str | os.PathLike, backbone: Any = None) -> ReCogDrivePlanner:
         """Load a saved planner; ``backbone`` overrides (or supplies, if none was saved) the backbone."""
         info, state, backbone_dir = hub.read_planner(directory, NAME)
         config = ReCogDriveConfig.from_dict(info["decoder"], where=f"{Path(directory) / hub.PLANNER_FILE} field 'decoder'")

@@ -3,12 +3,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from geovla_plugin_recogdrive import (
+    DDIMScheduler,
+    ReCogDriveConfig,
+    ReCogDrivePlanner,
+    TrajectoryNormalizer,
+    build_planner,
+    cosine_betas,
+    ego_status,
+)
+from geovla_plugin_recogdrive import plugin as recogdrive_plugin
 
 from geovla_core import BackboneOutput, ConfigError, check_planner, get_registry, images_to_tensor, stack_inputs
 from geovla_core.plugins import GeovlaPluginManager
-from geovla_plugin_recogdrive import (DDIMScheduler, ReCogDriveConfig, ReCogDrivePlanner, TrajectoryNormalizer,
-                                      build_planner, cosine_betas, ego_status)
-from geovla_plugin_recogdrive import plugin as recogdrive_plugin
 
 TINY = dict(d_model=64, num_layers=4, num_heads=4)
 
@@ -68,12 +75,11 @@ def test_blocks_alternate_and_start_as_identity(backbone, dataset):
     planner = build_planner({"backbone": backbone, **TINY})
     dec = planner.decoder
     assert [b.cross for b in dec.blocks] == [False, True, False, True]
-    feats, hist, ego, cmd, _ = batch(planner, dataset[:2])
-    x = torch.randn(2, 8, 3)
-    c = torch.randn(2, 64)
+    feats = batch(planner, dataset[:2])[0]
+    tokens, c = torch.randn(2, 8, 64), torch.randn(2, 64)
     ctx = dec.feature_encoder(feats.hidden_states)
     for block in dec.blocks:  # adaLN-Zero gates are zero at init
-        torch.testing.assert_close(block(x.new_ones(2, 8, 64), c, ctx, feats.attention_mask.bool()), x.new_ones(2, 8, 64))
+        torch.testing.assert_close(block(tokens, c, ctx, feats.attention_mask.bool()), tokens)
 
 
 def test_cross_attention_ignores_masked_tokens(backbone, dataset):
