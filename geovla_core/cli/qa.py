@@ -22,6 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--generators", default=None,
                    help="comma-separated registered generator names (default: all of --kind)")
     b.add_argument("--limit-scenes", type=int, default=None, help="use only the first N scenes")
+    b.add_argument("--overwrite", action="store_true", help="replace an existing Geo-QA dataset in --out")
     b.set_defaults(func=run_build)
 
     s = sub.add_parser("stats", help="counts per category, answer length, distinct questions")
@@ -46,6 +47,12 @@ def run_build(args: argparse.Namespace) -> int:
 
     if args.n <= 0:
         raise ConfigError(f"--n must be positive, got {args.n}")
+    from pathlib import Path
+
+    from ..qa.records import RECORDS_FILE
+
+    if (Path(args.out) / RECORDS_FILE).exists() and not args.overwrite:
+        raise ConfigError(f"{args.out}: already holds a Geo-QA dataset (pass --overwrite to replace it)")
     split = None if args.split == "all" else args.split
     scenes = scenes_from_dataset(args.scenes, split=split, limit=args.limit_scenes,
                                  progress=lambda it: tqdm(it, desc="scenes", unit="scene"))
