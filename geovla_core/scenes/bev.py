@@ -10,7 +10,7 @@ from .frames import EGO_LENGTH, EGO_WIDTH, REAR_AXLE_TO_CENTER, world_to_ego_poi
 from .layers import map_layers
 from .scene import Scene
 
-__all__ = ["draw_scene"]
+__all__ = ["draw_map_ego", "draw_scene"]
 
 
 def _box(cx: float, cy: float, h: float, length: float, width: float) -> np.ndarray:
@@ -20,23 +20,11 @@ def _box(cx: float, cy: float, h: float, length: float, width: float) -> np.ndar
     return np.column_stack([cx + c * dx - s * dy, cy + s * dx + c * dy])
 
 
-def draw_scene(scene: Scene, out: str | Path, radius: float = 60.0) -> Path:
-    """Save a PNG: left the front image, right the map, agents (now, and their next 5 s faintly), the
-    ego box, its history (dots), the expert future (line) and the route, all in the ego frame."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def draw_map_ego(ax, rmap, pose: np.ndarray, radius: float) -> None:
+    """Lane surfaces and painted lines (solid, dashed) of ``rmap`` around ``pose``, in the ego frame
+    (x forward drawn upwards, y left drawn leftwards)."""
     import shapely
     from shapely.geometry import Point
-
-    rmap = scene.load_map()
-    pose = scene.ego_pose
-    fig, (ax_img, ax) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [1.4, 1]})
-    if scene.image is not None:
-        ax_img.imshow(scene.image, interpolation="nearest")
-    ax_img.set_title(f"front camera  |  command: {scene.command.name.lower()}  |  {scene.scenario}")
-    ax_img.axis("off")
 
     disc = Point(pose[0], pose[1]).buffer(radius * 1.5)
     for i in np.sort(rmap.tree.query(disc, predicate="intersects")):
@@ -50,6 +38,25 @@ def draw_scene(scene: Scene, out: str | Path, radius: float = 60.0) -> Path:
             xy = world_to_ego_points(line, pose)
             if np.min(np.hypot(xy[:, 0], xy[:, 1])) < radius * 1.5:
                 ax.plot(-xy[:, 1], xy[:, 0], style, color="white", lw=0.8)
+
+
+def draw_scene(scene: Scene, out: str | Path, radius: float = 60.0) -> Path:
+    """Save a PNG: left the front image, right the map, agents (now, and their next 5 s faintly), the
+    ego box, its history (dots), the expert future (line) and the route, all in the ego frame."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rmap = scene.load_map()
+    pose = scene.ego_pose
+    fig, (ax_img, ax) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [1.4, 1]})
+    if scene.image is not None:
+        ax_img.imshow(scene.image, interpolation="nearest")
+    ax_img.set_title(f"front camera  |  command: {scene.command.name.lower()}  |  {scene.scenario}")
+    ax_img.axis("off")
+
+    draw_map_ego(ax, rmap, pose, radius)
     if scene.route is not None:
         r = world_to_ego_points(scene.route.centerline, pose)
         ax.plot(-r[:, 1], r[:, 0], ":", color="#58c0ff", lw=1.5, label="route")

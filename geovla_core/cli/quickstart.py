@@ -1,0 +1,36 @@
+"""``geovla quickstart [CONFIG.yaml] [key=value ...]``: the whole method on the bundled maps (CPU, minutes)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "quickstart",
+        help="build scenes and Geo-QA, train both planners as baseline and Geo-VLA, print Table 1",
+        description="Runs the main job on the bundled maps. Defaults: geovla_core/configs/quickstart.yaml.",
+    )
+    p.add_argument("config", nargs="?", help="optional YAML merged over the defaults")
+    p.add_argument("overrides", nargs="*", help="OmegaConf dotlist overrides, e.g. scenes.n=800 output_dir=out")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..quickstart import load_quickstart_config, run_quickstart
+
+    config, overrides = args.config, list(args.overrides)
+    if config is not None and "=" in config:  # no YAML given, only overrides
+        config, overrides = None, [config, *overrides]
+    result = run_quickstart(load_quickstart_config(config, overrides))
+    print()
+    print(f"Held-out maps, {result.eval_scenes} scenes, NAVSIM v1.1 PDM score (percent):")
+    print(result.table())
+    print()
+    s1 = result.stage1
+    print(f"Stage 1 (held-out Geo-QA): before {s1['before']}  after {s1['after']}")
+    print("Timings (s): " + ", ".join(f"{k}: {v}" for k, v in result.timings.items()))
+    print(f"Wrote {result.output_dir}/results.json, table.txt, per_scene/*.csv")
+    for path in result.figures:
+        print(f"Figure: {path}")
+    return 0

@@ -1,0 +1,37 @@
+# geovla quickstart: the README's main job, sized for 2 CPU cores (about 10-15 minutes).
+# Every key can be overridden on the command line: geovla quickstart scenes.n=800 seed=1
+seed: 0
+output_dir: quickstart_out
+device: cpu
+scenes:
+  n: 1400                  # training + held-out scenes, logged CommonRoad traffic first
+  # maps kept out of training entirely: their scenes are the evaluation set
+  holdout: [fabriksgatan, USA_Peach-4_8_T-1]
+  workers: 2
+eval:
+  max_scenes: 200          # held-out scenes scored (all of them if fewer)
+  figures: 4               # bird's-eye figures of turning scenes per planner
+qa:
+  n: 1000                  # balanced Geo-QA samples (200 per category)
+  kind: static
+backbone:                  # a tiny random LLaVA-style backbone (geovla-adapter-hf), shared by both planners
+  name: llava
+  tiny: {seed: 0, image_size: 64, patch_size: 8, vision_hidden: 64, llm_hidden: 96, layers: 2, vocab_size: 768}
+pretrain:                  # stage 1 (Geo-VLA only)
+  epochs: 3
+  device: cpu
+  checkpoint_every: 0
+  tensorboard: false
+  lora: {rank: 16, alpha: 32}
+  data: {batch_size: 32, eval_size: 64}
+  optim: {lr: 5.0e-4, warmup_steps: 10, grad_clip: 1.0}
+finetune:                  # stage 2, identical for baseline and Geo-VLA
+  epochs: 12
+  batch_size: 32
+  device: cpu
+  log_every: 20
+  optim: {lr: 1.0e-3, weight_decay: 1.0e-4, betas: [0.9, 0.95], warmup_steps: 20, grad_clip: 1.0}
+  cache: {enabled: true}
+planners:                  # registered planner name -> factory config (decoder sizes)
+  recogdrive: {d_model: 64, num_layers: 4, num_heads: 4}
+  dynvla: {d_model: 64, num_layers: 2, num_heads: 4}

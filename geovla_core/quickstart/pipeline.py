@@ -1,0 +1,183 @@
+"""``geovla quickstart``: the whole method end to end on the bundled maps, on a CPU, in minutes.
+
+    maps -> scenes (train maps / held-out maps) -> Geo-QA (train scenes) -> tiny backbone Phi
+         -> stage 1 on Geo-QA -> Phi*                                   (once, shared by the planners)
+         -> for each planner: stage 2 with Phi (baseline) and with Phi* (Geo-VLA), identical settings
+         -> PDM score on the held-out maps' scenes -> the paper's Table 1 columns + figures
+
+This module is one of the two places (with the CLI) where the layers meet; each step calls the
+public function of its layer and the registries, never a plugin directly.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..plugins import get_registry
+from .report import Row, format_rows
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "quickstart.yaml"
+PLANNER_LABELS = {"recogdrive": "ReCogDrive", "dynvla": "DynVLA", "template": "Template MLP"}
+
+
+def load_quickstart_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Any:
+    """The quickstart config (OmegaConf) from the bundled defaults, an optional YAML and dotlist overrides."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        layers = [OmegaConf.load(DEFAULT_CONFIG)]
+        if path is not None:
+            if not Path(path).is_file():
+                raise ConfigError(f"{path}: config file not found")
+            layers.append(OmegaConf.load(path))
+        bad = [o for o in overrides if "=" not in o]
+        if bad:
+            raise ConfigError(f"override {bad[0]!r} must look like key=value (e.g. scenes.n=800)")
+        return OmegaConf.merge(*layers, OmegaConf.from_dotlist(list(overrides)))
+    except OmegaConfBaseException as exc:
+        raise ConfigError(f"quickstart config: {exc}") from None
+
+
+@dataclass
+class QuickstartResult:
+    rows: list[Row]
+    output_dir: Path
+    timings: dict[str, float]
+    stage1: dict[str, Any]
+    figures: list[Path]
+    eval_scenes: int
+
+    def table(self) -> str:
+        return format_rows(self.rows)
+
+
+class _Clock:
+    def __init__(self, log: Callable[[str], None]):
+        self.log, self.timings, self._t0 = log, {}, time.perf_counter()
+
+    def step(self, name: str, fn: Callable[[], Any]) -> Any:
+        self.log(f"[{time.perf_counter() - self._t0:6.0f}s] {name} ...")
+        start = time.perf_counter()
+        out = fn()
+        self.timings[name] = round(time.perf_counter() - start, 1)
+        return out
+
+
+def _to_dict(node: Any) -> dict[str, Any]:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(node, resolve=True) if node is not None else {}
+
+
+def build_scenes(cfg: Any, out: Path) -> dict[str, Any]:
+    from tqdm.auto import tqdm
+
+    from ..scenes.build import BuildConfig, build_dataset
+
+    build = BuildConfig(n=int(cfg.scenes.n), seed=int(cfg.seed), holdout=list(cfg.scenes.holdout),
+                        workers=int(cfg.scenes.get("workers", 1)))
+    with tqdm(total=build.n, desc="scenes", unit="scene") as bar:
+        manifest = build_dataset(build, out, overwrite=True, progress=bar.update)
+    return manifest
+
+
+def build_geoqa(cfg: Any, scenes_dir: Path, out: Path) -> Any:
+    from tqdm.auto import tqdm
+
+    from ..qa.build import build_dataset
+    from ..qa.dataset import GeoQADataset
+    from ..qa.sources import scenes_from_dataset
+
+    qa_scenes = scenes_from_dataset(scenes_dir, split="train")
+    build_dataset(qa_scenes, out, int(cfg.qa.n), kind=str(cfg.qa.kind), seed=int(cfg.seed), progress=tqdm)
+    return GeoQADataset(out)
+
+
+def make_backbone(cfg: Any, corpus: Sequence[str], out: Path) -> Path:
+    """Build the tiny random backbone once and save it: every condition loads its own copy from here."""
+    factory = get_registry("backbone").get(str(cfg.backbone.name))
+    tiny = {**_to_dict(cfg.backbone.tiny), "corpus": list(corpus), "out_dir": str(out)}
+    factory({"tiny": tiny})
+    return out
+
+
+def load_backbone(cfg: Any, directory: Path) -> Any:
+    return get_registry("backbone").get(str(cfg.backbone.name))({"pretrained": str(directory)})
+
+
+def run_quickstart(cfg: Any, log: Callable[[str], None] = print) -> QuickstartResult:
+    """Run every step; returns the table rows (what the run measured) and where everything was written."""
+    import torch
+
+    from ..recipe.stage1 import pretrain
+    from ..recipe.stage2 import finetune
+    from ..scenes.dataset import SceneDataset
+    from .evaluation import Evaluator, pick_eval_indices
+    from .figures import draw_turning_figures
+
+    out = Path(str(cfg.output_dir)).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(int(cfg.seed))
+    np.random.seed(int(cfg.seed))
+    clock = _Clock(log)
+
+    scenes_dir = out / "scenes"
+    manifest = clock.step("building planning scenes on the bundled maps", lambda: build_scenes(cfg, scenes_dir))
+    train = SceneDataset(scenes_dir, split="train")
+    holdout = SceneDataset(scenes_dir, split="holdout")
+    if len(train) == 0 or len(holdout) == 0:
+        raise ConfigError(f"quickstart needs training and held-out scenes; got {len(train)} and {len(holdout)} "
+                          f"(scenes.holdout = {list(cfg.scenes.holdout)})")
+    log(f"  {len(train)} training scenes, {len(holdout)} held-out scenes; commands {manifest['counts'].get('command')}")
+
+    qa = clock.step("building Geo-QA from the training scenes", lambda: build_geoqa(cfg, scenes_dir, out / "geoqa"))
+    corpus = [r.question for r in qa.records] + [r.answer for r in qa.records]
+    base_dir = clock.step("building the tiny backbone", lambda: make_backbone(cfg, corpus, out / "backbone"))
+
+    def stage1() -> Any:
+        return pretrain(load_backbone(cfg, base_dir), qa, _to_dict(cfg.pretrain), out / "stage1")
+
+    s1 = clock.step("stage 1: geometry-aware pretraining on Geo-QA", stage1)
+    stage1_info = {"before": s1.eval_before, "after": s1.eval_after, "steps": s1.steps,
+                   "trainable_parameters": s1.trainable_parameters}
+    log(f"  retrieval / QA loss before {s1.eval_before} after {s1.eval_after}")
+
+    eval_idx = pick_eval_indices(len(holdout), int(cfg.eval.max_scenes), int(cfg.seed))
+    evaluator = clock.step("preparing the held-out scenes for scoring", lambda: Evaluator(holdout, eval_idx, out))
+    rows = clock.step("scoring the expert and constant-velocity rows", evaluator.reference_rows)
+    predictions: dict[str, dict[str, Any]] = {}
+    for name, planner_cfg in _to_dict(cfg.planners).items():
+        label = PLANNER_LABELS.get(name, name)
+        for condition, backbone_dir in (("baseline", base_dir), ("geovla", s1.merged_dir)):
+            method = label if condition == "baseline" else f"{label} + Geo-VLA"
+
+            def run(name=name, planner_cfg=planner_cfg, condition=condition, backbone_dir=backbone_dir, method=method):
+                torch.manual_seed(int(cfg.seed))
+                planner = get_registry("planner").get(name)({**planner_cfg, "backbone": load_backbone(cfg, backbone_dir)})
+                fine = _to_dict(cfg.finetune)
+                fine.setdefault("cache", {})["dir"] = str(out / "feature_cache" / condition)
+                result = finetune(planner, train, fine, out / "stage2" / f"{name}_{condition}")
+                return evaluator.evaluate_planner(method, result.planner)
+
+            row, preds = clock.step(f"stage 2 + scoring: {method}", run)
+            rows.append(row)
+            predictions[method] = preds
+    figures = clock.step("drawing bird's-eye figures of turning scenes",
+                         lambda: draw_turning_figures(holdout, eval_idx, predictions, out / "figures",
+                                                      int(cfg.eval.figures)))
+    result = QuickstartResult(rows, out, clock.timings, stage1_info, figures, len(eval_idx))
+    (out / "results.json").write_text(json.dumps({
+        "rows": [{"method": r.method, **r.summary, "l2": r.l2} for r in rows],
+        "timings_s": clock.timings, "stage1": stage1_info, "eval_scenes": len(eval_idx),
+        "figures": [str(p) for p in figures],
+    }, indent=2, default=float) + "\n")
+    (out / "table.txt").write_text(result.table() + "\n")
+    return result
