@@ -173,9 +173,9 @@ def generate_scene(rmap: RoadMap, map_ref: MapRef, token: str, rng: np.random.Ge
     standstill = rng.random() < cfg.standstill_prob
     v_init = 0.0 if standstill else float(v_des[k_guess] * rng.uniform(0.75, 1.0))
     s0 = max(0.0, s_anchor - v_init * anchor_step * DT)
-    v_init = min(v_init, float(v_des[int(s0 // STEP_M)]))
     if path.length - s0 < 40.0:
         return None
+    v_init = min(v_init, float(v_des[int(np.clip(s0 // STEP_M, 0, len(v_des) - 1))]))
     ego = Vehicle(path, s0, v_init, EGO_LENGTH, EGO_WIDTH, v_des, REAR_AXLE_TO_CENTER,
                   rng.uniform(1.2, 1.8), rng.uniform(1.2, 1.8))
     agents = _spawn_agents(rmap, ego, int(rng.integers(cfg.min_agents, cfg.max_agents + 1)), cfg, rng)
