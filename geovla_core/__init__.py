@@ -6,7 +6,8 @@ Public API (what plugins may import)::
     from geovla_core import PlanningInput, EgoState, Command, Trajectory
     from geovla_core import Backbone, BackboneOutput, PromptBuilder, ActionDecoder, Planner, VLAPlanner
 
-Heavy parts (the training recipe) are imported on first use, so ``import geovla_core`` stays fast.
+Names that need torch (the planner contract, the recipe) are imported on first use (PEP 562), so
+``import geovla_core`` and commands that need no model (``geovla plugins``, ``geovla map``) stay fast.
 """
 
 from __future__ import annotations
@@ -25,18 +26,6 @@ from .errors import (
     ValidationError,
 )
 from .hookspecs import hookimpl
-from .planner import (
-    ActionDecoder,
-    Backbone,
-    BackboneOutput,
-    LoraTargets,
-    NavsimPromptBuilder,
-    Planner,
-    PromptBuilder,
-    VLAPlanner,
-    check_planner,
-    images_to_tensor,
-)
 from .plugins import get_plugin_manager, get_registry, register_plugin, unregister_plugin
 from .types import Command, EgoState, PlanningInput, Trajectory, stack_inputs
 from .version import API_VERSION, __version__
@@ -50,7 +39,17 @@ __all__ = [
 ]
 
 
+_PLANNER_NAMES = {
+    "ActionDecoder", "Backbone", "BackboneOutput", "LoraTargets", "NavsimPromptBuilder", "Planner",
+    "PromptBuilder", "VLAPlanner", "check_planner", "images_to_tensor",
+}
+
+
 def __getattr__(name: str) -> Any:
+    if name in _PLANNER_NAMES:
+        from . import planner
+
+        return getattr(planner, name)
     if name == "apply":
         from .recipe.apply import apply
 

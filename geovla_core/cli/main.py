@@ -24,6 +24,7 @@ COMMANDS: tuple[str, ...] = (
     "finetune",
     "plan",
     "evaluate",
+    "quickstart",
 )
 
 

@@ -10,8 +10,9 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from .categories import DYNAMIC_CATEGORIES, STATIC_CATEGORIES, kind_of
-from .dataset import GeoQADataset
 from .probe import ProbeResult, probe, read_answers, score_answer
 from .records import IMAGE_DIR, RECORDS_FILE, QAPair, QARecord, read_records, write_records
 from .scene import AgentState, QAScene
@@ -21,3 +22,12 @@ __all__ = [
     "QAScene", "RECORDS_FILE", "STATIC_CATEGORIES", "kind_of", "probe", "read_answers", "read_records",
     "score_answer", "write_records",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    # the torch Dataset is imported on first use, so registering the generators does not load torch
+    if name == "GeoQADataset":
+        from .dataset import GeoQADataset
+
+        return GeoQADataset
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -11,16 +11,42 @@ Layers: :mod:`.scene` (the neutral scoring scene), :mod:`.trajectory` (to 41 sta
 :mod:`.pdms` (many scenes, invalid scenes, pool, cache), :mod:`.openloop`, :mod:`.reference_planner`.
 """
 
-from .errors import PredictionError, SceneFormatError, ScoringError
-from .io import load_scenes
-from .openloop import OpenLoopResult, OpenLoopScorer
-from .pdms import PDMScorer
-from .predictions import as_trajectory, dump_predictions, load_predictions
-from .results import PDMSResult, SceneScore, format_table
-from .scene import EgoInit, MapPolygon, ScoringScene, Track, scene_from_dict
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_LAZY = {
+    "PredictionError": "errors",
+    "SceneFormatError": "errors",
+    "ScoringError": "errors",
+    "load_scenes": "io",
+    "OpenLoopResult": "openloop",
+    "OpenLoopScorer": "openloop",
+    "PDMScorer": "pdms",
+    "as_trajectory": "predictions",
+    "dump_predictions": "predictions",
+    "load_predictions": "predictions",
+    "PDMSResult": "results",
+    "SceneScore": "results",
+    "format_table": "results",
+    "EgoInit": "scene",
+    "MapPolygon": "scene",
+    "ScoringScene": "scene",
+    "Track": "scene",
+    "scene_from_dict": "scene",
+}
 
 __all__ = [
     "EgoInit", "MapPolygon", "OpenLoopResult", "OpenLoopScorer", "PDMSResult", "PDMScorer", "PredictionError",
     "SceneFormatError", "SceneScore", "ScoringError", "ScoringScene", "Track", "as_trajectory",
     "dump_predictions", "format_table", "load_predictions", "load_scenes", "scene_from_dict",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    # imported on first use: the built-in scorer plugin registers through this package without
+    # loading scipy and the simulator (``geovla plugins`` stays fast)
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -16,8 +16,12 @@ from typing import Any, Callable
 
 from geovla_core import ConfigError, ValidationError, hookimpl
 
-from .base import HFBackbone, parse_dtype
-from .families import FAMILIES
+FAMILY_DESCRIPTIONS = {
+    "llava": "LLaVA-style: CLIP/SigLIP vision tower + Llama/Qwen2 LLM (transformers LlavaForConditionalGeneration)",
+    "qwen2-vl": "Qwen2-VL (transformers Qwen2VLForConditionalGeneration)",
+    "qwen2.5-vl": "Qwen2.5-VL (transformers Qwen2_5_VLForConditionalGeneration)",
+    "internvl": "InternVL (transformers InternVLForConditionalGeneration)",
+}
 
 geovla_api = ">=1.0,<2"
 
@@ -25,8 +29,14 @@ _OPTIONS = {"dtype", "device", "hidden_layer", "add_generation_prompt"}
 _SOURCES = {"pretrained", "model_config", "tiny"}
 
 
-def make_factory(cls: type[HFBackbone]) -> Callable[[dict | None], HFBackbone]:
-    def factory(config: dict | None = None) -> HFBackbone:
+def make_factory(family: str) -> Callable[[dict | None], Any]:
+    """The registered factory of one family; transformers is imported when it is first called."""
+
+    def factory(config: dict | None = None) -> Any:
+        from .base import parse_dtype
+        from .families import FAMILIES
+
+        cls = FAMILIES[family]
         cfg = dict(config or {})
         unknown = set(cfg) - _OPTIONS - _SOURCES - {"tokenizer", "image_size"}
         if unknown:
@@ -50,11 +60,11 @@ def make_factory(cls: type[HFBackbone]) -> Callable[[dict | None], HFBackbone]:
         backbone.to(dtype=parse_dtype(cfg.get("dtype", "float32")))
         return backbone.to(cfg["device"]) if cfg.get("device") else backbone
 
-    factory.__doc__ = f"Build a '{cls.family}' backbone ({cls.__doc__.splitlines()[0] if cls.__doc__ else ''})"
+    factory.__doc__ = f"Build a '{family}' backbone: {FAMILY_DESCRIPTIONS[family]}"
     return factory
 
 
-def _from_model_config(cls: type[HFBackbone], cfg: dict[str, Any], options: dict[str, Any]) -> HFBackbone:
+def _from_model_config(cls: Any, cfg: dict[str, Any], options: dict[str, Any]) -> Any:
     from transformers import AutoConfig, AutoTokenizer
 
     from .images import ImageSpec
@@ -78,11 +88,5 @@ def _from_model_config(cls: type[HFBackbone], cfg: dict[str, Any], options: dict
 
 @hookimpl
 def geovla_register_backbones(register):
-    descriptions = {
-        "llava": "LLaVA-style: CLIP/SigLIP vision tower + Llama/Qwen2 LLM (transformers LlavaForConditionalGeneration)",
-        "qwen2-vl": "Qwen2-VL (transformers Qwen2VLForConditionalGeneration)",
-        "qwen2.5-vl": "Qwen2.5-VL (transformers Qwen2_5_VLForConditionalGeneration)",
-        "internvl": "InternVL (transformers InternVLForConditionalGeneration)",
-    }
-    for name, cls in FAMILIES.items():
-        register(name, make_factory(cls), description=descriptions[name])
+    for name, description in FAMILY_DESCRIPTIONS.items():
+        register(name, make_factory(name), description=description)
