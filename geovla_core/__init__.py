@@ -5,8 +5,10 @@ Public API (what plugins may import)::
     from geovla_core import hookimpl, apply, get_registry
     from geovla_core import PlanningInput, EgoState, Command, Trajectory
     from geovla_core import Backbone, BackboneOutput, PromptBuilder, ActionDecoder, Planner, VLAPlanner
+    from geovla_core import hub  # a planner's on-disk format + backbone resolution (save_planner, read_planner, ...)
 
-Names that need torch (the planner contract, the recipe) are imported on first use (PEP 562), so
+Names that need torch (the planner contract, the planner on-disk format in :mod:`geovla_core.hub`,
+the recipe) are imported on first use (PEP 562), so
 ``import geovla_core`` and commands that need no model (``geovla plugins``, ``geovla map``) stay fast.
 """
 
@@ -35,7 +37,8 @@ __all__ = [
     "EgoState", "GeovlaError", "LoraTargets", "MapError", "NavsimPromptBuilder", "Planner", "PlanningInput",
     "PluginError", "PromptBuilder", "RegistrationError", "Trajectory", "TrajectoryError", "UnknownNameError",
     "VLAPlanner", "ValidationError", "__version__", "apply", "check_planner", "get_plugin_manager",
-    "get_registry", "hookimpl", "images_to_tensor", "register_plugin", "stack_inputs", "unregister_plugin",
+    "get_registry", "hookimpl", "images_to_tensor", "load_decoder_state", "read_planner", "register_plugin",
+    "resolve_backbone", "save_planner", "saved_planner_backbone", "stack_inputs", "unregister_plugin",
 ]
 
 
@@ -43,6 +46,7 @@ _PLANNER_NAMES = {
     "ActionDecoder", "Backbone", "BackboneOutput", "LoraTargets", "NavsimPromptBuilder", "Planner",
     "PromptBuilder", "VLAPlanner", "check_planner", "images_to_tensor",
 }
+_HUB_NAMES = {"load_decoder_state", "read_planner", "resolve_backbone", "save_planner", "saved_planner_backbone"}
 
 
 def __getattr__(name: str) -> Any:
@@ -50,6 +54,10 @@ def __getattr__(name: str) -> Any:
         from . import planner
 
         return getattr(planner, name)
+    if name in _HUB_NAMES:
+        from importlib import import_module
+
+        return getattr(import_module(".hub", __name__), name)  # not ``from . import hub``: that re-enters here
     if name == "apply":
         from .recipe.apply import apply
 

@@ -7,9 +7,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from geovla_core import ConfigError, VLAPlanner
+from geovla_core import ConfigError, VLAPlanner, hub
 
-from . import hub
 from .configuration_dynvla import DynVLAConfig
 from .modeling_dynvla import DynVLADecoder
 from .processing_dynvla import FASTActionTokenizer
@@ -42,16 +41,9 @@ class DynVLAPlanner(VLAPlanner):
             tokenizer = FASTActionTokenizer.load(tok_file, config)
         except Exception as exc:  # tokenizers raises plain Exceptions on malformed JSON
             raise ConfigError(f"{tok_file}: cannot read the action tokenizer ({exc})") from None
-        if backbone is None:
-            if backbone_dir is None:
-                raise ConfigError(f"{directory}: the backbone was not saved with the planner; pass backbone=...")
-            backbone = hub.resolve_backbone(str(backbone_dir))
-        backbone = hub.resolve_backbone(backbone)
-        if int(backbone.hidden_size) != int(info["feature_dim"]):
-            raise ConfigError(f"{directory}: decoder expects backbone hidden size {info['feature_dim']}, "
-                              f"the backbone has {backbone.hidden_size}")
+        backbone = hub.saved_planner_backbone(directory, info, backbone_dir, backbone)
         decoder = DynVLADecoder(config, backbone.hidden_size, tokenizer)
-        hub.load_state(decoder, state, str(Path(directory) / hub.WEIGHTS_FILE))
+        hub.load_decoder_state(decoder, state, str(Path(directory) / hub.WEIGHTS_FILE))
         return cls(backbone, decoder)
 
 

@@ -7,9 +7,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from geovla_core import ConfigError, VLAPlanner
+from geovla_core import ConfigError, VLAPlanner, hub
 
-from . import hub
 from .configuration_recogdrive import ReCogDriveConfig
 from .modeling_recogdrive import ReCogDriveDecoder
 
@@ -32,16 +31,9 @@ class ReCogDrivePlanner(VLAPlanner):
         """Load a saved planner; ``backbone`` overrides (or supplies, if none was saved) the backbone."""
         info, state, backbone_dir = hub.read_planner(directory, NAME)
         config = ReCogDriveConfig.from_dict(info["decoder"], where=f"{Path(directory) / hub.PLANNER_FILE} field 'decoder'")
-        if backbone is None:
-            if backbone_dir is None:
-                raise ConfigError(f"{directory}: the backbone was not saved with the planner; pass backbone=...")
-            backbone = str(backbone_dir)
-        backbone = hub.resolve_backbone(backbone)
-        if int(backbone.hidden_size) != int(info["feature_dim"]):
-            raise ConfigError(f"{directory}: decoder expects backbone hidden size {info['feature_dim']}, "
-                              f"the backbone has {backbone.hidden_size}")
+        backbone = hub.saved_planner_backbone(directory, info, backbone_dir, backbone)
         decoder = ReCogDriveDecoder(config, backbone.hidden_size)
-        hub.load_state(decoder, state, str(Path(directory) / hub.WEIGHTS_FILE))
+        hub.load_decoder_state(decoder, state, str(Path(directory) / hub.WEIGHTS_FILE))
         return cls(backbone, decoder)
 
 

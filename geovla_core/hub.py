@@ -1,6 +1,6 @@
-"""Backbone resolution and the planner's on-disk format (safetensors weights + JSON config).
+"""Backbone resolution and a planner's on-disk format (safetensors weights + JSON config).
 
-A planner directory::
+Shared by planner plugins so that each saves and loads the same way. A planner directory::
 
     geovla_planner.json     {"planner": NAME, "format_version": 1, "decoder": {...}, "feature_dim": d_h,
                              "backbone": "backbone" | null}
@@ -8,7 +8,11 @@ A planner directory::
     backbone/               the backbone's own save_pretrained output (with geovla_backbone.json naming
                             its registered family), when the backbone can save itself
 
-(The same small module ships in each planner plugin so that each installs alone.)
+A plugin's ``save_pretrained`` calls :func:`save_planner`; its ``from_pretrained`` calls
+:func:`read_planner`, builds its decoder from ``info["decoder"]``, gets the backbone with
+:func:`saved_planner_backbone` and loads the weights with :func:`load_decoder_state`. Backbones are
+found by family name through ``get_registry("backbone")``; this module knows no backbone itself.
+Weights are read with safetensors only (no pickle).
 """
 
 from __future__ import annotations
@@ -22,7 +26,14 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
-from geovla_core import ConfigError, ValidationError, __version__, get_registry
+from .errors import ConfigError, ValidationError
+from .plugins import get_registry
+from .version import __version__
+
+__all__ = [
+    "BACKBONE_FILE", "FORMAT_VERSION", "PLANNER_FILE", "WEIGHTS_FILE", "load_decoder_state", "read_backbone_family",
+    "read_planner", "resolve_backbone", "save_planner", "saved_planner_backbone",
+]
 
 PLANNER_FILE = "geovla_planner.json"
 BACKBONE_FILE = "geovla_backbone.json"
@@ -55,6 +66,7 @@ def resolve_backbone(spec: Any, path: str | os.PathLike | None = None,
 
 
 def read_backbone_family(marker: Path) -> str:
+    """The registered family named by a backbone's ``geovla_backbone.json``."""
     try:
         info = json.loads(marker.read_text())
     except (OSError, json.JSONDecodeError) as exc:
@@ -68,6 +80,10 @@ def read_backbone_family(marker: Path) -> str:
 def save_planner(directory: str | os.PathLike, name: str, decoder_config: Mapping[str, Any],
                  decoder: torch.nn.Module, backbone: Any, save_backbone: bool = True,
                  extra_files: Mapping[str, bytes] | None = None) -> Path:
+    """Write a planner directory (see the module docstring); ``extra_files`` are written next to the weights.
+
+    ``geovla_planner.json`` is written last (atomically), so a directory holding it is complete.
+    """
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     state = {k: v.detach().cpu().contiguous() for k, v in decoder.state_dict().items()}
@@ -96,6 +112,8 @@ def read_planner(directory: str | os.PathLike, name: str) -> tuple[dict[str, Any
         info = json.loads(marker.read_text())
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{marker}: invalid JSON at line {exc.lineno}: {exc.msg}") from None
+    if not isinstance(info, dict):
+        raise ConfigError(f"{marker}: expected a JSON object, got {type(info).__name__}")
     if info.get("planner") != name:
         raise ConfigError(f"{marker}: field 'planner' is {info.get('planner')!r}, this loader reads {name!r}")
     if info.get("format_version") != FORMAT_VERSION:
@@ -111,7 +129,25 @@ def read_planner(directory: str | os.PathLike, name: str) -> tuple[dict[str, Any
     return info, state, backbone_dir
 
 
-def load_state(module: torch.nn.Module, state: Mapping[str, torch.Tensor], where: str) -> None:
+def saved_planner_backbone(directory: str | os.PathLike, info: Mapping[str, Any], backbone_dir: Path | None,
+                           backbone: Any = None) -> Any:
+    """The backbone of a saved planner: ``backbone`` (an override) or the one saved in ``backbone_dir``.
+
+    Checks its hidden size against the decoder's ``feature_dim``.
+    """
+    if backbone is None:
+        if backbone_dir is None:
+            raise ConfigError(f"{directory}: the backbone was not saved with the planner; pass backbone=...")
+        backbone = str(backbone_dir)
+    backbone = resolve_backbone(backbone)
+    if int(backbone.hidden_size) != int(info["feature_dim"]):
+        raise ConfigError(f"{directory}: decoder expects backbone hidden size {info['feature_dim']}, "
+                          f"the backbone has {backbone.hidden_size}")
+    return backbone
+
+
+def load_decoder_state(module: torch.nn.Module, state: Mapping[str, torch.Tensor], where: str) -> None:
+    """Load ``state`` into ``module``; every key must match (a :class:`ValidationError` naming ``where`` if not)."""
     result = module.load_state_dict(dict(state), strict=False)
     if result.missing_keys or result.unexpected_keys:
         raise ValidationError(f"{where}: decoder weights do not match the config "
