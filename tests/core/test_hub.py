@@ -1,4 +1,5 @@
-"""geovla_core.hub: a planner's on-disk format and backbone resolution, with a planner written only here."""
+"""geovla_core.hub: a planner's on-disk format and backbone resolution, with a decoder written only here and
+the tiny backbone of geovla_core.testing (registered as a family for the test)."""
 
 from __future__ import annotations
 
@@ -6,54 +7,17 @@ import json
 import pickle
 import subprocess
 import sys
-import types
-from pathlib import Path
 
 import pytest
 import torch
 from safetensors import safe_open
-from safetensors.torch import load_file, save_file
 from torch import nn
 
 import geovla_core
-from geovla_core import (
-    ConfigError,
-    ValidationError,
-    hookimpl,
-    hub,
-    register_plugin,
-    unregister_plugin,
-)
+from geovla_core import ConfigError, ValidationError, hub
+from geovla_core.testing import TinyBackbone, registered_backbone_family
 
 FAMILY = "hub-test-backbone"
-
-
-class SavingBackbone(nn.Module):
-    """The least a planner directory needs of a backbone: hidden_size, encode, parameters, save_pretrained."""
-
-    def __init__(self, hidden_size: int = 6):
-        super().__init__()
-        self.hidden_size = hidden_size
-        self.proj = nn.Linear(3, hidden_size)
-
-    def encode(self, images, prompts):
-        return self.proj(images.mean((2, 3)))
-
-    def save_pretrained(self, directory):
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
-        save_file({k: v.contiguous() for k, v in self.state_dict().items()}, str(d / "model.safetensors"))
-        (d / hub.BACKBONE_FILE).write_text(json.dumps({"family": FAMILY, "hidden_size": self.hidden_size}))
-
-    @classmethod
-    def from_config(cls, config=None):
-        config = dict(config or {})
-        if "pretrained" not in config:
-            return cls(config.get("hidden_size", 6))
-        root = Path(config["pretrained"])
-        model = cls(json.loads((root / hub.BACKBONE_FILE).read_text())["hidden_size"])
-        model.load_state_dict(load_file(str(root / "model.safetensors")))
-        return model
 
 
 class TinyDecoder(nn.Module):
@@ -64,17 +28,14 @@ class TinyDecoder(nn.Module):
 
 @pytest.fixture
 def family():
-    mod = types.ModuleType("hub_test_backbone_plugin")
-    mod.geovla_register_backbones = hookimpl(lambda register: register(FAMILY, SavingBackbone.from_config))
-    name = register_plugin(mod, "hub_test_backbone_plugin")
-    yield FAMILY
-    unregister_plugin(name)
+    with registered_backbone_family(FAMILY) as name:
+        yield name
 
 
 @pytest.fixture
 def saved(tmp_path):
     torch.manual_seed(0)
-    backbone, decoder = SavingBackbone(), TinyDecoder(6)
+    backbone, decoder = TinyBackbone(8, vocab=16, family=FAMILY), TinyDecoder(8)
     out = hub.save_planner(tmp_path / "p", "toy", {"width": 5}, decoder, backbone,
                            extra_files={"notes.txt": b"extra"})
     return out, backbone, decoder
@@ -84,18 +45,18 @@ def test_round_trip_through_the_registry(saved, family):
     out, backbone, decoder = saved
     info, state, backbone_dir = hub.read_planner(out, "toy")
     assert info["planner"] == "toy" and info["format_version"] == hub.FORMAT_VERSION
-    assert info["decoder"] == {"width": 5} and info["feature_dim"] == 6 and info["geovla_core"] == geovla_core.__version__
+    assert info["decoder"] == {"width": 5} and info["feature_dim"] == 8 and info["geovla_core"] == geovla_core.__version__
     assert backbone_dir == out / "backbone" and (out / "notes.txt").read_bytes() == b"extra"
     assert not (out / (hub.PLANNER_FILE + ".tmp")).exists()
     again = hub.saved_planner_backbone(out, info, backbone_dir)  # the family named in geovla_backbone.json
-    assert type(again) is SavingBackbone and again is not backbone
+    assert type(again) is TinyBackbone and again.family == FAMILY and again is not backbone
     for k, v in backbone.state_dict().items():
         assert torch.equal(again.state_dict()[k], v), k
     fresh = TinyDecoder(info["feature_dim"], **info["decoder"])
     hub.load_decoder_state(fresh, state, str(out / hub.WEIGHTS_FILE))
-    x = torch.randn(4, 6)
+    x = torch.randn(4, 8)
     torch.testing.assert_close(fresh.net(x), decoder.net(x), rtol=0, atol=0)
-    override = SavingBackbone()
+    override = TinyBackbone(8)
     assert hub.saved_planner_backbone(out, info, backbone_dir, override) is override
 
 
@@ -160,9 +121,9 @@ def test_mismatched_weights_and_backbones_are_refused(saved, family):
     out, _, _ = saved
     info, state, backbone_dir = hub.read_planner(out, "toy")
     with pytest.raises(ValidationError, match=r"decoder.safetensors: decoder weights do not match"):
-        hub.load_decoder_state(nn.Linear(6, 24), state, str(out / hub.WEIGHTS_FILE))
-    with pytest.raises(ConfigError, match="decoder expects backbone hidden size 6, the backbone has 9"):
-        hub.saved_planner_backbone(out, info, backbone_dir, SavingBackbone(9))
+        hub.load_decoder_state(nn.Linear(8, 24), state, str(out / hub.WEIGHTS_FILE))
+    with pytest.raises(ConfigError, match="decoder expects backbone hidden size 8, the backbone has 9"):
+        hub.saved_planner_backbone(out, info, backbone_dir, TinyBackbone(9))
     with pytest.raises(ConfigError, match="backbone was not saved with the planner"):
         hub.saved_planner_backbone(out, info, None)
 
@@ -175,7 +136,7 @@ def test_resolve_backbone_errors(tmp_path, family):
     with pytest.raises(ConfigError, match="does-not-exist does not exist"):
         hub.resolve_backbone(family, tmp_path / "does-not-exist")
     built = hub.resolve_backbone(family, options={"hidden_size": 4})
-    assert isinstance(built, SavingBackbone) and built.hidden_size == 4
+    assert isinstance(built, TinyBackbone) and built.hidden_size == 4
     (tmp_path / hub.BACKBONE_FILE).write_text('{"hidden_size": 4}')
     with pytest.raises(ConfigError, match="geovla_backbone.json: field 'family'"):
         hub.resolve_backbone(str(tmp_path))

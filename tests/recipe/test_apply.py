@@ -11,6 +11,7 @@ import geovla_core
 from geovla_core import ValidationError
 from geovla_core.recipe.apply import run_apply
 from geovla_core.recipe.synthetic import make_synthetic_geoqa
+from geovla_core.testing import planning_dataset, torch_threads
 
 
 class HomeBackbone(nn.Module):
@@ -93,26 +94,10 @@ class HomePlanner:
         return geovla_core.Trajectory(out[0].detach().numpy().astype(np.float64))
 
 
-def plan_samples(n: int, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        cmd = geovla_core.Command(int(rng.integers(0, 3)))
-        v = float(rng.uniform(3, 9))
-        t = np.arange(1, 9) * 0.5
-        y = (1 - int(cmd)) * 0.3 * t ** 2
-        inp = geovla_core.PlanningInput(rng.integers(0, 255, (32, 32, 3)).astype(np.uint8), np.zeros((4, 3)),
-                                        geovla_core.EgoState((v, 0.0)), cmd)
-        out.append((inp, geovla_core.Trajectory(np.stack([v * t, y, np.zeros(8)], 1))))
-    return out
-
-
 @pytest.fixture(autouse=True)
 def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+    with torch_threads(1):
+        yield
 
 
 CONFIG = {
@@ -126,7 +111,7 @@ CONFIG = {
 def test_a_foreign_planner_gains_geometry_pretraining_through_apply(tmp_path):
     torch.manual_seed(0)
     planner = HomePlanner()
-    data = plan_samples(16)
+    data = planning_dataset(16)
     before_backbone = {k: v.clone() for k, v in planner.backbone.state_dict().items()}
     before_plan = planner.plan(data[0][0]).poses
     result = run_apply(planner, CONFIG, qa_dataset=make_synthetic_geoqa(16, 0, 32, 32),
@@ -160,7 +145,7 @@ def test_apply_is_the_lazy_public_entry_point_and_checks_first(tmp_path):
             return None
 
     with pytest.raises(ValidationError, match="decoder"):
-        geovla_core.apply(NoDecoder(), CONFIG, qa_dataset=make_synthetic_geoqa(4), plan_dataset=plan_samples(2),
+        geovla_core.apply(NoDecoder(), CONFIG, qa_dataset=make_synthetic_geoqa(4), plan_dataset=planning_dataset(2),
                           output_dir=tmp_path)
     assert not any(tmp_path.iterdir())  # refused before any training
 
@@ -168,4 +153,4 @@ def test_apply_is_the_lazy_public_entry_point_and_checks_first(tmp_path):
 def test_unknown_config_sections_are_refused(tmp_path):
     with pytest.raises(geovla_core.ConfigError, match="pretrian"):
         geovla_core.apply(HomePlanner(), {"pretrian": {}}, qa_dataset=make_synthetic_geoqa(4),
-                          plan_dataset=plan_samples(2), output_dir=tmp_path)
+                          plan_dataset=planning_dataset(2), output_dir=tmp_path)

@@ -2,21 +2,14 @@
 
 from __future__ import annotations
 
-import zlib
-
 import numpy as np
 import pytest
 import torch
 from torch import nn
 
 from geovla_core import (
-    BackboneOutput,
-    Command,
     ConfigError,
     DatasetError,
-    EgoState,
-    LoraTargets,
-    PlanningInput,
     Trajectory,
     VLAPlanner,
     images_to_tensor,
@@ -25,41 +18,7 @@ from geovla_core import (
 from geovla_core.recipe.feature_cache import FeatureCache
 from geovla_core.recipe.lora import FrozenParameterError
 from geovla_core.recipe.stage2 import finetune, load_stage2_config
-
-
-class Backbone(nn.Module):
-    def __init__(self, d: int = 16):
-        super().__init__()
-        self.hidden_size = self.vision_feature_dim = self.text_feature_dim = d
-        self.conv = nn.Conv2d(3, d, 8, 8)
-        self.embed = nn.Embedding(101, d)
-
-    def _text(self, texts):
-        rows = [[zlib.crc32(w.encode()) % 101 for w in t.split()][:12] for t in texts]
-        width = max(map(len, rows))
-        ids = torch.zeros(len(rows), width, dtype=torch.long)
-        mask = torch.zeros(len(rows), width, dtype=torch.long)
-        for i, r in enumerate(rows):
-            ids[i, : len(r)], mask[i, : len(r)] = torch.tensor(r), 1
-        return self.embed(ids) * 3.0, mask
-
-    def encode(self, images, prompts):
-        vis = self.conv(images).flatten(2).transpose(1, 2)
-        txt, mask = self._text(prompts)
-        return BackboneOutput(torch.cat([vis, txt], 1), torch.cat([torch.ones(vis.shape[:2], dtype=torch.long), mask], 1))
-
-    def pool_vision(self, images):
-        return self.conv(images).flatten(2).mean(-1)
-
-    def pool_text(self, texts):
-        t, m = self._text(texts)
-        return (t * m[..., None]).sum(1) / m.sum(1, keepdim=True)
-
-    def qa_loss(self, images, questions, answers):
-        return (self.pool_vision(images) - self.pool_text(answers)).pow(2).mean()
-
-    def lora_targets(self):
-        return LoraTargets(vision=["conv"], llm=[])
+from geovla_core.testing import TinyBackbone, planning_dataset, torch_threads
 
 
 class Decoder(nn.Module):
@@ -78,35 +37,21 @@ class Decoder(nn.Module):
         return nn.functional.smooth_l1_loss(self.predict(features, history, ego_state, command), target)
 
 
-def sample(rng) -> tuple[PlanningInput, Trajectory]:
-    command = Command(int(rng.integers(0, 3)))
-    v = float(rng.uniform(2, 10))
-    t = np.arange(1, 9) * 0.5
-    lateral = {0: 0.2, 1: 0.0, 2: -0.2}[int(command)] * t ** 2
-    img = rng.integers(0, 255, (32, 32, 3)).astype(np.uint8)
-    inp = PlanningInput(img, np.stack([v * np.arange(-3, 1) * 0.5, np.zeros(4), np.zeros(4)], 1),
-                        EgoState((v, 0.0)), command)
-    return inp, Trajectory(np.stack([v * t, lateral, lateral / 10], 1))
-
-
 @pytest.fixture(autouse=True)
 def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+    with torch_threads(1):
+        yield
 
 
 @pytest.fixture
 def data():
-    rng = np.random.default_rng(0)
-    return [sample(rng) for _ in range(24)]
+    return planning_dataset(24, seed=0)
 
 
 @pytest.fixture
 def planner():
     torch.manual_seed(0)
-    return VLAPlanner(Backbone(), Decoder())
+    return VLAPlanner(TinyBackbone(16), Decoder())
 
 
 CFG = {"epochs": 20, "batch_size": 8, "progress": False, "optim": {"lr": 3e-3, "warmup_steps": 2}}
@@ -146,7 +91,7 @@ def test_feature_cache_matches_live_features_and_is_reused(planner, data, tmp_pa
     assert second.cache_build_s is None
     # a changed backbone invalidates the cache
     with torch.no_grad():
-        planner.backbone.conv.weight.add_(0.1)
+        planner.backbone.conv[0].weight.add_(0.1)
     third = finetune(planner, data, cfg, tmp_path / "c")
     assert third.cache_build_s is not None
 
@@ -155,7 +100,7 @@ def test_cached_and_live_training_agree(data, tmp_path):
     results = []
     for enabled in (False, True):
         torch.manual_seed(0)
-        p = VLAPlanner(Backbone(), Decoder())
+        p = VLAPlanner(TinyBackbone(16), Decoder())
         results.append(finetune(p, data, {**CFG, "epochs": 5, "cache": {"enabled": enabled}}, tmp_path / str(enabled)))
     live, cached = ([r["loss"] for r in res.history] for res in results)
     np.testing.assert_allclose(cached, live, rtol=2e-2, atol=1e-3)
@@ -169,11 +114,11 @@ def test_a_decoder_that_touches_the_backbone_is_caught(planner, data, tmp_path):
 
         def loss(self, *args):
             with torch.no_grad():
-                self.bb.conv.bias.add_(1e-3)
+                self.bb.conv[0].bias.add_(1e-3)
             return super().loss(*args)
 
     planner.decoder = Sneaky(planner.backbone)
-    with pytest.raises(FrozenParameterError, match="conv.bias"):
+    with pytest.raises(FrozenParameterError, match=r"conv\.0\.bias"):
         finetune(planner, data, {**CFG, "max_steps": 2}, tmp_path)
 
 
