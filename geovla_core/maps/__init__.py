@@ -5,6 +5,7 @@ Model: :class:`RoadMap`, :class:`Lane`, :class:`LaneBoundary`, :class:`LineType`
 :class:`Crosswalk`, :class:`RoadBoundary`, :class:`Area`, :class:`LoggedTrack`.
 Queries: :func:`ego_lane`, :func:`lane_position`, :func:`boundary_distances`, :func:`road_shape_ahead`,
 :func:`next_intersection`, :func:`merges_and_splits_ahead`, :func:`allowed_manoeuvres`, :func:`ego_context`.
+Loading: :func:`load_map`, :func:`load_tracks`, :func:`find_map_source`; :func:`head_contains` for sources.
 Routing: :func:`path_ahead`, :func:`route_from`, :func:`shortest_route`, :class:`Route`.
 Hand-built maps with known answers: :mod:`geovla_core.maps.synthetic`; bundled samples: :func:`sample_map`.
 """
@@ -24,7 +25,12 @@ from geovla_core.maps.junctions import (
     next_intersection,
     turn_of,
 )
-from geovla_core.maps.loading import find_map_source, load_map, load_tracks
+from geovla_core.maps.loading import (
+    find_map_source,
+    head_contains,
+    load_map,
+    load_tracks,
+)
 from geovla_core.maps.model import (
     Area,
     Crosswalk,
@@ -66,8 +72,8 @@ __all__ = [
     "LaneBoundary", "LaneEvent", "LaneMatch", "LanePosition", "LineType", "LoggedTrack", "Manoeuvres",
     "MapError", "MapWarning", "Pose", "RoadBoundary", "RoadMap", "RoadShape", "Route",
     "allowed_manoeuvres", "boundary_distances", "boundary_line_types", "count_arms", "curvature_profile",
-    "ego_context", "ego_lane", "find_map_source", "from_ego", "junction_kind", "junction_of", "lane_position",
-    "lateral_chain", "load_map", "load_tracks", "merges_and_splits_ahead", "next_intersection", "path_ahead",
-    "polyline_shape", "road_shape_ahead", "route_from", "sample_map", "sample_maps", "shortest_route",
+    "ego_context", "ego_lane", "find_map_source", "from_ego", "head_contains", "junction_kind", "junction_of",
+    "lane_position", "lateral_chain", "load_map", "load_tracks", "merges_and_splits_ahead", "next_intersection",
+    "path_ahead", "polyline_shape", "road_shape_ahead", "route_from", "sample_map", "sample_maps", "shortest_route",
     "straightest_successor", "to_ego", "turn_of",
 ]

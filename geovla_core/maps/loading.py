@@ -1,4 +1,5 @@
-"""Choosing the registered map source for a file: ``load_map(path)`` and ``load_tracks(path)``."""
+"""Choosing the registered map source for a file: ``load_map(path)`` and ``load_tracks(path)``; and
+:func:`head_contains`, the file sniffing a map source's ``can_load`` usually needs."""
 
 from __future__ import annotations
 
@@ -9,7 +10,23 @@ from geovla_core.maps.errors import MapError
 from geovla_core.maps.roadmap import RoadMap
 from geovla_core.maps.tracks import LoggedTrack
 
-__all__ = ["find_map_source", "load_map", "load_tracks"]
+__all__ = ["find_map_source", "head_contains", "load_map", "load_tracks"]
+
+SNIFF_BYTES = 4096
+
+
+def head_contains(path: str | Path, marker: bytes, nbytes: int = SNIFF_BYTES) -> bool:
+    """True when the first ``nbytes`` of the file contain ``marker`` (e.g. ``b"<OpenDRIVE"``).
+
+    For a map source's ``can_load``: an unreadable file (missing, a directory, no permission) is
+    False, not an error, so the next source can be asked.
+    """
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(nbytes)
+    except OSError:
+        return False
+    return marker in head
 
 
 def _sources() -> list[tuple[str, Any]]:

@@ -15,6 +15,7 @@ from geovla_core.maps import (
     LoggedTrack,
     MapError,
     find_map_source,
+    head_contains,
     load_map,
     load_tracks,
     sample_map,
@@ -102,3 +103,13 @@ def test_bundled_samples_are_present():
     assert sample_map("USA_Peach-4_8_T-1").name == "USA_Peach-4_8_T-1.xml"
     with pytest.raises(MapError, match="no bundled sample map"):
         sample_map("nope")
+
+
+def test_head_contains_sniffs_the_first_bytes_only(tmp_path):
+    f = tmp_path / "m.xodr"
+    f.write_bytes(b'<?xml version="1.0"?>\n<OpenDRIVE>' + b" " * 5000 + b"<osm")
+    assert head_contains(f, b"<OpenDRIVE")
+    assert not head_contains(f, b"<osm")  # beyond the first 4096 bytes
+    assert head_contains(f, b"<osm", nbytes=6000)
+    assert not head_contains(tmp_path / "missing.xodr", b"<OpenDRIVE")  # unreadable: False, not an error
+    assert not head_contains(tmp_path, b"<OpenDRIVE")  # a directory

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from geovla_core import hookimpl
-from geovla_core.maps import LoggedTrack, RoadMap
+from geovla_core.maps import LoggedTrack, RoadMap, head_contains
 
 from .lanelets import read_roadmap
 from .obstacles import read_tracks
@@ -23,12 +23,7 @@ class CommonRoadSource:
 
     def can_load(self, path: str | Path) -> bool:
         """True when the file's first 4 KiB contain a ``<commonRoad`` root tag."""
-        try:
-            with open(path, "rb") as fh:
-                head = fh.read(4096)
-        except OSError:
-            return False
-        return b"<commonRoad" in head
+        return head_contains(path, b"<commonRoad")
 
     def load(self, path: str | Path) -> RoadMap:
         return read_roadmap(path)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from geovla_core import hookimpl
 from geovla_core.errors import MapError
-from geovla_core.maps import MapWarning, RoadMap
+from geovla_core.maps import MapWarning, RoadMap, head_contains
 
 geovla_api = ">=1.0,<2"
 
@@ -30,12 +30,7 @@ class Lanelet2Source:
 
     def can_load(self, path: str | Path) -> bool:
         """True for OSM XML files whose first kilobytes contain ``<osm``."""
-        try:
-            with open(path, "rb") as fh:
-                head = fh.read(4096)
-        except OSError:
-            return False
-        return b"<osm" in head
+        return head_contains(path, b"<osm")
 
     def load(self, path: str | Path) -> RoadMap:
         path = Path(path)

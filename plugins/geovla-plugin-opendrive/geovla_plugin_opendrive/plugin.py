@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from geovla_core import hookimpl
-from geovla_core.maps import RoadMap
+from geovla_core.maps import RoadMap, head_contains
 
 geovla_api = ">=1.0,<2"
 
@@ -27,12 +27,7 @@ class OpenDriveSource:
 
     def can_load(self, path: str | Path) -> bool:
         """True for files whose first kilobytes contain an ``<OpenDRIVE`` root tag."""
-        try:
-            with open(path, "rb") as fh:
-                head = fh.read(4096)
-        except OSError:
-            return False
-        return b"<OpenDRIVE" in head
+        return head_contains(path, b"<OpenDRIVE")
 
     def load(self, path: str | Path) -> RoadMap:
         from geovla_plugin_opendrive.build import read_opendrive
