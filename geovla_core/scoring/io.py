@@ -4,11 +4,11 @@ scene dataset directory (converted with :mod:`.from_scene`)."""
 from __future__ import annotations
 
 import gzip
-import json
 from collections.abc import Iterator
 from pathlib import Path
 
 from .errors import SceneFormatError
+from .jsonl import json_lines
 from .scene import ScoringScene, scene_from_dict
 
 
@@ -17,14 +17,7 @@ def iter_scene_file(path: str | Path) -> Iterator[ScoringScene]:
     path = Path(path)
     opener = gzip.open if path.suffix == ".gz" else open
     with opener(path, "rt", encoding="utf-8") as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            where = f"{path}:{n}"
-            try:
-                obj = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise SceneFormatError(f"{where}: invalid JSON ({exc.msg})") from None
+        for where, obj in json_lines(f, path, SceneFormatError):
             if isinstance(obj, dict) and isinstance(obj.get("scene"), dict):
                 obj = obj["scene"]
             yield scene_from_dict(obj, where=where)

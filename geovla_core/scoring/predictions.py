@@ -27,6 +27,7 @@ from ..errors import TrajectoryError
 from ..types import Trajectory
 from .constants import HORIZON_S
 from .errors import PredictionError
+from .jsonl import json_lines
 
 PREDICTIONS_FORMAT = "geovla-predictions/1"
 
@@ -71,14 +72,7 @@ def load_predictions(path: str | Path) -> dict[str, dict]:
     text = path.read_text(encoding="utf-8")
     out: dict[str, dict] = {}
     if path.suffix == ".jsonl":
-        for n, line in enumerate(text.splitlines(), 1):
-            if not line.strip():
-                continue
-            where = f"{path}:{n}"
-            try:
-                obj = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise PredictionError(f"{where}: invalid JSON ({exc.msg})") from None
+        for where, obj in json_lines(text.splitlines(), path, PredictionError):
             token = obj.get("token") if isinstance(obj, Mapping) else None
             if not isinstance(token, str) or not token:
                 raise PredictionError(f"{where}: expected a 'token' string")
