@@ -18,6 +18,9 @@ Nothing here is used at run time; ``import geovla_core`` does not import it (it 
       def _one_thread():
           with torch_threads(1):
               yield
+
+Ready-made pytest fixtures over these (``dataset``, ``backbone``, ``backbone_family``, one torch thread)
+are in :mod:`geovla_core.testing_fixtures`.
 """
 
 from __future__ import annotations
