@@ -22,9 +22,11 @@ from .tokenizer import train_tokenizer
 _TOKENIZER_FAMILY = {"llava": "llava", "qwen2-vl": "qwen2_vl", "qwen2.5-vl": "qwen2_vl", "internvl": "internvl"}
 
 
-def _text_config(llm: str, vocab: int, hidden: int, layers: int, tok: Any, mrope: bool) -> dict[str, Any]:
+def _text_config(llm: str, vocab: int, hidden: int, layers: int, tok: Any, mrope: bool,
+                 init_std: float | None = None) -> dict[str, Any]:
     heads = max(1, hidden // 32)
     cfg: dict[str, Any] = dict(vocab_size=vocab, hidden_size=hidden, intermediate_size=2 * hidden,
+                               initializer_range=hidden**-0.5 if init_std is None else float(init_std),
                                num_hidden_layers=layers, num_attention_heads=heads, num_key_value_heads=heads,
                                max_position_embeddings=1024, pad_token_id=tok.pad_token_id,
                                bos_token_id=tok.eos_token_id, eos_token_id=tok.eos_token_id, tie_word_embeddings=False)
@@ -39,8 +41,15 @@ def _text_config(llm: str, vocab: int, hidden: int, layers: int, tok: Any, mrope
 
 
 def tiny_model_config(family: str, tok: Any, *, vision: str = "clip", llm: str = "llama", image_size: int | tuple[int, int] = 96,
-                      patch_size: int = 16, vision_hidden: int = 64, llm_hidden: int = 128, layers: int = 2):
-    """A ``transformers`` config of ``family`` at toy size, wired to ``tok``'s special-token ids."""
+                      patch_size: int = 16, vision_hidden: int = 64, llm_hidden: int = 128, layers: int = 2,
+                      init_std: float | None = None):
+    """A ``transformers`` config of ``family`` at toy size, wired to ``tok``'s special-token ids.
+
+    ``init_std`` is the LLM's ``initializer_range``; the default ``llm_hidden ** -0.5`` replaces
+    transformers' 0.02 (tuned for widths in the thousands): at width 96 a 0.02 init leaves the frozen
+    ``lm_head`` rows so short (norm ~0.2) that no hidden state can give a logit above ~2, so the QA
+    loss of a tiny model cannot fall below ~4.7 nats however LoRA trains.
+    """
     ids = tok.convert_tokens_to_ids
     h, w = (image_size, image_size) if isinstance(image_size, int) else image_size
     vheads = max(1, vision_hidden // 16)
@@ -57,13 +66,13 @@ def tiny_model_config(family: str, tok: Any, *, vision: str = "clip", llm: str =
             raise ValidationError(f"llava vision tower must be 'clip' or 'siglip', got {vision!r}")
         if llm not in ("llama", "qwen2"):
             raise ValidationError(f"llava LLM must be 'llama' or 'qwen2', got {llm!r}")
-        text = transformers.AutoConfig.for_model(**_text_config(llm, len(tok), llm_hidden, layers, tok, False))
+        text = transformers.AutoConfig.for_model(**_text_config(llm, len(tok), llm_hidden, layers, tok, False, init_std))
         return transformers.LlavaConfig(
             vision_config=vcfg, text_config=text, image_token_id=ids("<image>"), vision_feature_layer=-1,
             vision_feature_select_strategy="default" if vision == "clip" else "full",
             image_seq_length=(h // patch_size) * (w // patch_size))
     if family in ("qwen2-vl", "qwen2.5-vl"):
-        text = _text_config("qwen2", len(tok), llm_hidden, layers, tok, True)
+        text = _text_config("qwen2", len(tok), llm_hidden, layers, tok, True, init_std)
         common = dict(depth=layers, hidden_size=llm_hidden, num_heads=vheads, patch_size=patch_size,
                       spatial_merge_size=2, temporal_patch_size=2)
         token_ids = dict(image_token_id=ids("<|image_pad|>"), video_token_id=ids("<|video_pad|>"),
@@ -79,7 +88,7 @@ def tiny_model_config(family: str, tok: Any, *, vision: str = "clip", llm: str =
             raise ValidationError(f"internvl's tile is square, got {h}x{w}")
         vcfg = dict(hidden_size=vision_hidden, num_hidden_layers=layers, num_attention_heads=vheads,
                     intermediate_size=2 * vision_hidden, image_size=[h, h], patch_size=[patch_size, patch_size])
-        text = _text_config("qwen2", len(tok), llm_hidden, layers, tok, False)
+        text = _text_config("qwen2", len(tok), llm_hidden, layers, tok, False, init_std)
         return transformers.InternVLConfig(vision_config=vcfg, text_config=text, image_token_id=ids("<IMG_CONTEXT>"),
                                            image_seq_length=(h // patch_size) ** 2 // 4, tie_word_embeddings=False)
     raise ValidationError(f"unknown backbone family '{family}'; known: {', '.join(FAMILIES)}")
@@ -97,7 +106,8 @@ def _image_spec(family: str, vision: str, image_size: int | tuple[int, int]) -> 
 def build_tiny_backbone(family: str = "llava", out_dir: str | Path | None = None, corpus: Iterable[str] = (),
                         seed: int = 0, *, vision: str = "clip", llm: str = "llama",
                         image_size: int | tuple[int, int] = 96, patch_size: int = 16, vision_hidden: int = 64,
-                        llm_hidden: int = 128, layers: int = 2, vocab_size: int = 1024) -> HFBackbone:
+                        llm_hidden: int = 128, layers: int = 2, vocab_size: int = 1024,
+                        init_std: float | None = None) -> HFBackbone:
     """A tiny random backbone of ``family`` (``save_pretrained`` into ``out_dir`` when given).
 
     Arguments:
@@ -105,12 +115,13 @@ def build_tiny_backbone(family: str = "llava", out_dir: str | Path | None = None
             driving corpus is always added.
         seed: seeds the weight initialisation; the same seed and corpus give the same backbone.
         vision, llm: for ``llava``, the vision tower (``clip`` / ``siglip``) and the LLM (``llama`` / ``qwen2``).
+        init_std: the LLM's weight-init std; default ``llm_hidden ** -0.5`` (see :func:`tiny_model_config`).
     """
     if family not in FAMILIES:
         raise ValidationError(f"unknown backbone family '{family}'; known: {', '.join(FAMILIES)}")
     tok = train_tokenizer(corpus, _TOKENIZER_FAMILY[family], vocab_size=vocab_size)
     cfg = tiny_model_config(family, tok, vision=vision, llm=llm, image_size=image_size, patch_size=patch_size,
-                            vision_hidden=vision_hidden, llm_hidden=llm_hidden, layers=layers)
+                            vision_hidden=vision_hidden, llm_hidden=llm_hidden, layers=layers, init_std=init_std)
     cls = FAMILIES[family]
     state = torch.random.get_rng_state()
     torch.manual_seed(seed)
