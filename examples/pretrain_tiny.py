@@ -1,12 +1,25 @@
 """Stage 1 on a tiny random LLaVA-style backbone with Geo-QA built from the bundled sample maps (CPU, minutes).
 
-    python examples/pretrain_tiny.py [--work runs/pretrain_tiny] [--steps 240] [key=value ...]
+    python examples/pretrain_tiny.py [--work runs/pretrain_tiny] [--geoqa DIR] [key=value ...]
 
 1. ``geovla scenes build`` + ``geovla qa build`` on the maps shipped in geovla_core/data/maps
-   (cached in --work), or ``--synthetic`` for drawn road views;
-2. a tiny CLIP + Llama LLaVA backbone built from a transformers config (tokenizer trained on the QA text);
-3. ``pretrain`` with geovla_core/configs/pretrain_tiny.yaml; prints held-out image-to-text retrieval
-   accuracy (against its chance level) and the held-out QA loss, before and after.
+   (cached in --work; or ``--geoqa`` an existing Geo-QA directory), or ``--synthetic`` for drawn road views;
+2. the quickstart's tiny CLIP + Llama LLaVA backbone (``backbone.config.tiny`` of the config: 64x64 images,
+   patch 8, widths 64/96, 2 layers, tokenizer trained on the QA text);
+3. ``pretrain`` with geovla_core/configs/pretrain_tiny.yaml (= the quickstart's ``pretrain:``); prints
+   held-out image-to-text retrieval accuracy (against its chance level) and the held-out QA loss, before and after.
+
+Measured (shared 2-core machine, 1 torch thread, 1000 static Geo-QA samples from 2000 map scenes,
+``--geoqa`` of ``geovla qa build --n 1000 --kind static --seed 0``; 348 steps in 2.1 min):
+
+    held-out QA loss (per answer token)  7.14 -> 1.18      (old settings: 6.68 -> 6.29)
+    held-out image->text retrieval       0.016 -> 0.047, chance 0.028 (64 held-out samples)
+
+The QA loss now falls; retrieval does NOT rise far above chance at this scale. Why (see the
+report in the commit history): the mean-pooled output of a random 2-layer CLIP tower is almost a
+linear function of the image's mean patch (ridge probes and heads trained on frozen features reach
+no better than on 16x32 raw pixels, about 0.06-0.09), and exact-answer retrieval among near-unique
+numeric answers needs the text side to learn number semantics from under 1000 samples.
 """
 
 from __future__ import annotations
@@ -36,7 +49,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", default="runs/pretrain_tiny")
     ap.add_argument("--scenes", type=int, default=300)
-    ap.add_argument("--samples", type=int, default=600)
+    ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--geoqa", default=None, help="an existing Geo-QA directory (skips building scenes and QA)")
     ap.add_argument("--synthetic", action="store_true", help="drawn road views instead of Geo-QA from maps")
     ap.add_argument("--threads", type=int, default=1,
                     help="torch CPU threads (1 is fastest on a small shared machine: no oversubscription)")
@@ -57,6 +71,10 @@ def main() -> None:
         from geovla_core.recipe.synthetic import make_synthetic_geoqa
 
         dataset, source = make_synthetic_geoqa(args.samples, seed=cfg.seed), "synthetic drawn roads"
+    elif args.geoqa:
+        from geovla_core.qa.dataset import GeoQADataset
+
+        dataset, source = GeoQADataset(args.geoqa), f"Geo-QA in {args.geoqa}"
     else:
         dataset, source = geoqa_from_maps(work, args.scenes, args.samples, cfg.seed), "Geo-QA from the bundled maps"
     items = [dataset[i] for i in range(len(dataset))]  # decode the images once
@@ -64,9 +82,10 @@ def main() -> None:
           f"image {items[0]['image'].shape}, {time.perf_counter() - t0:.0f} s")
 
     corpus = [d["question"] for d in items] + [d["answer"] for d in items]
-    backbone = build_tiny_backbone("llava", corpus=corpus, seed=cfg.seed, image_size=96)
+    tiny = dict(cfg.backbone.config.get("tiny") or {})
+    backbone = build_tiny_backbone("llava", corpus=corpus, **{"seed": cfg.seed, **tiny})
     n_params = sum(p.numel() for p in backbone.parameters())
-    print(f"backbone: tiny LLaVA (CLIP 2x64 + Llama 2x128, 96x96 images), {n_params / 1e6:.2f} M parameters")
+    print(f"backbone: tiny LLaVA {tiny}, {n_params / 1e6:.2f} M parameters")
     torch.manual_seed(cfg.seed)
     t1 = time.perf_counter()
     result = pretrain(backbone, items, cfg, work / "stage1")

@@ -1,17 +1,19 @@
-# Stage 1 on a tiny random LLaVA-style backbone, CPU-sized (minutes). Used by examples/pretrain_tiny.py.
+# Stage 1 on the quickstart's tiny random LLaVA-style backbone, CPU-sized (~3 min on one thread).
+# Used by examples/pretrain_tiny.py; the same settings as the pretrain: section of quickstart.yaml.
 seed: 0
-epochs: 1
-max_steps: 240
+epochs: 6
 device: cpu
-log_every: 10
-eval_every: 80
-checkpoint_every: 80
+log_every: 4
+eval_every: 116
+checkpoint_every: 0
+tensorboard: false
 backbone:
   name: llava
   config:
-    tiny: {seed: 0, vision: clip, llm: llama, image_size: 96}
-lora: {rank: 16, alpha: 32, dropout: 0.0}
-heads: {dim: 64, hidden: 0}
-loss: {tau: 0.07, qa_weight: 1.0}
-optim: {lr: 5.0e-4, warmup_steps: 20, grad_clip: 1.0}
-data: {batch_size: 16, eval_size: 96}
+    tiny: {seed: 0, vision: clip, llm: llama, image_size: 64, patch_size: 8, vision_hidden: 64, llm_hidden: 96,
+           layers: 2, vocab_size: 768}
+lora: {rank: 16, alpha: 32}
+heads: {dim: 128, hidden: 256}
+loss: {tau: 0.07, learn_tau: true, qa_weight: 1.0}
+optim: {lr: 2.0e-3, warmup_steps: 10, grad_clip: 1.0}
+data: {batch_size: 16, eval_size: 64}

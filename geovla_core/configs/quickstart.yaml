@@ -17,14 +17,16 @@ qa:
 backbone:                  # a tiny random LLaVA-style backbone (geovla-adapter-hf), shared by both planners
   name: llava
   tiny: {seed: 0, image_size: 64, patch_size: 8, vision_hidden: 64, llm_hidden: 96, layers: 2, vocab_size: 768}
-pretrain:                  # stage 1 (Geo-VLA only)
-  epochs: 3
+pretrain:                  # stage 1 (Geo-VLA only); ~3 min on 1 CPU thread (measured: examples/pretrain_tiny.py)
+  epochs: 6                # still improving at 3 epochs (QA loss 5.0 at 3 epochs of lr 5e-4, 1.2 after these 6)
   device: cpu
   checkpoint_every: 0
   tensorboard: false
   lora: {rank: 16, alpha: 32}
-  data: {batch_size: 32, eval_size: 64}
-  optim: {lr: 5.0e-4, warmup_steps: 10, grad_clip: 1.0}
+  heads: {dim: 128, hidden: 256}   # MLP heads: the mean-pooled tiny CLIP feature is close to linear in the mean patch
+  loss: {tau: 0.07, learn_tau: true, qa_weight: 1.0}
+  data: {batch_size: 16, eval_size: 64}
+  optim: {lr: 2.0e-3, warmup_steps: 10, grad_clip: 1.0}
 finetune:                  # stage 2, identical for baseline and Geo-VLA
   epochs: 12
   batch_size: 32

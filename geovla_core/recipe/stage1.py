@@ -248,7 +248,7 @@ class _Run:
             self.scheduler.step()
             self.optimizer.zero_grad(set_to_none=True)
             record = {"step": step + 1, "epoch": epoch, **sums, "lr": lr, "grad_norm": grad_norm,
-                      "tau": float(1.0 / self.model.heads.logit_scale()),
+                      "tau": float(1.0 / self.model.heads.logit_scale().detach()),
                       "samples_per_s": samples / max(time.perf_counter() - t0, 1e-9)}
             if cfg.eval_every and (step + 1) % cfg.eval_every == 0 and step + 1 < self.total:
                 record["eval"] = self.evaluate()
