@@ -96,6 +96,18 @@ def test_config_yaml_dotlist_and_errors(tmp_path):
 def test_shipped_configs_load():
     from importlib.resources import files
 
-    for name in ("pretrain.yaml", "pretrain_tiny.yaml"):
-        cfg = load_config(str(files("geovla_core") / "configs" / name))
-        assert cfg.lora.rank == 16 and cfg.optim.lr == 5e-4
+    from omegaconf import OmegaConf
+
+    configs = files("geovla_core") / "configs"
+    for name, lr in (("pretrain.yaml", 5e-4), ("pretrain_tiny.yaml", 2e-3)):
+        cfg = load_config(str(configs / name))
+        assert cfg.lora.rank == 16 and cfg.optim.lr == lr
+    # the quickstart's stage 1 is the measured pretrain_tiny run (examples/pretrain_tiny.py)
+    tiny = load_config(str(configs / "pretrain_tiny.yaml"))
+    quick_yaml = OmegaConf.load(str(configs / "quickstart.yaml"))
+    quick = load_config(OmegaConf.to_container(quick_yaml.pretrain))
+    for part in ("lora", "heads", "loss", "optim", "data"):
+        assert getattr(quick, part) == getattr(tiny, part), part
+    assert quick.epochs == tiny.epochs
+    assert dict(quick_yaml.backbone.tiny) == {k: v for k, v in tiny.backbone.config["tiny"].items()
+                                              if k not in ("vision", "llm")}
