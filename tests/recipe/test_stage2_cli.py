@@ -15,6 +15,7 @@ from safetensors.torch import load_file, save_file
 
 from geovla_core import VLAPlanner, hookimpl, register_plugin, unregister_plugin
 from geovla_core.cli.main import main
+from geovla_core.testing import TinyBackbone
 
 _spec = _u.spec_from_file_location("_stage2_parts", Path(__file__).with_name("test_stage2.py"))
 _parts = _u.module_from_spec(_spec)
@@ -33,7 +34,7 @@ class SavablePlanner(VLAPlanner):
 def build(config=None):
     config = dict(config or {})
     torch.manual_seed(0)
-    planner = SavablePlanner(_parts.Backbone(), _parts.Decoder())
+    planner = SavablePlanner(TinyBackbone(16), _parts.Decoder())
     if config.get("pretrained"):
         planner.load_state_dict(load_file(str(Path(config["pretrained"]) / "weights.safetensors")))
     return planner
