@@ -56,16 +56,20 @@ def draw_turning_figures(dataset: Any, indices: Sequence[int], predictions: Mapp
             axes[r, 0].set_title(f"{scene.map_ref.name}: {scene.command.name.lower()}", fontsize=9)
             axes[r, 0].axis("off")
             rmap = scene.load_map()
+            reach = max(np.abs(t.poses[:, :2]).max() for t in
+                        [scene.expert, *(predictions[m][scene.token] for m in methods)])
+            view = float(np.clip(1.4 * reach, 15.0, radius))  # zoom to the trajectories
             for c, method in enumerate(methods, start=1):
                 ax = axes[r, c]
-                draw_map_ego(ax, rmap, scene.ego_pose, radius)
+                draw_map_ego(ax, rmap, scene.ego_pose, view)
                 _plot_trajectory(ax, scene.expert, "#2ca02c", "expert")
                 _plot_trajectory(ax, predictions[method][scene.token], "#d62728", "predicted")
-                ax.set_xlim(-radius / 2, radius / 2)
-                ax.set_ylim(-radius / 6, radius)
+                ax.set_xlim(-view / 2, view / 2)
+                ax.set_ylim(-view / 6, view)
                 ax.set_aspect("equal")
                 ax.set_facecolor("#6d7f5c")
                 ax.set_title(method, fontsize=9)
+                ax.set_xlabel("right (m)", fontsize=7)
                 ax.tick_params(labelsize=7)
                 if r == 0 and c == 1:
                     ax.legend(loc="lower right", fontsize=7)
