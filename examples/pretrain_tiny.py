@@ -6,20 +6,31 @@
    (cached in --work; or ``--geoqa`` an existing Geo-QA directory), or ``--synthetic`` for drawn road views;
 2. the quickstart's tiny CLIP + Llama LLaVA backbone (``backbone.config.tiny`` of the config: 64x64 images,
    patch 8, widths 64/96, 2 layers, tokenizer trained on the QA text);
-3. ``pretrain`` with geovla_core/configs/pretrain_tiny.yaml (= the quickstart's ``pretrain:``); prints
-   held-out image-to-text retrieval accuracy (against its chance level) and the held-out QA loss, before and after.
+3. ``pretrain`` with geovla_core/configs/pretrain_tiny.yaml (= the quickstart's ``pretrain:``) plus
+   ``EXAMPLE_OVERRIDES`` below (4x4 grid Pool of the vision tokens, batch 64, 4 epochs, 256 held out);
+   prints held-out image-to-text retrieval accuracy (overall and within the sample's category, each
+   against its chance level) and the held-out QA loss, before and after.
 
-Measured (shared 2-core machine, 1 torch thread, 1000 static Geo-QA samples from 2000 map scenes,
-``--geoqa`` of ``geovla qa build --n 1000 --kind static --seed 0``; 348 steps in 2.1 min):
+Measured (2-core machine shared with another engineer's runs, 1 torch thread; ``--geoqa`` of
+``geovla qa build --n 3000 --kind static --seed 0`` on 2000 map scenes = 3000 samples, 1667 images,
+750 distinct answers; 168 steps in 3.7 min; seeded, two runs gave identical numbers):
 
-    held-out QA loss (per answer token)  7.14 -> 1.18      (old settings: 6.68 -> 6.29)
-    held-out image->text retrieval       0.016 -> 0.047, chance 0.028 (64 held-out samples)
+    held-out QA loss (per answer token)     7.13 -> 2.18
+    held-out image->text retrieval          0.004 -> 0.047, chance 0.019 (2.4x; 256 held-out samples)
+      within the sample's category          0.039 -> 0.133, chance 0.091
+    held-out text->image retrieval          0.008 -> 0.109
 
-The QA loss now falls; retrieval does NOT rise far above chance at this scale. Why (see the
-report in the commit history): the mean-pooled output of a random 2-layer CLIP tower is almost a
-linear function of the image's mean patch (ridge probes and heads trained on frozen features reach
-no better than on 16x32 raw pixels, about 0.06-0.09), and exact-answer retrieval among near-unique
-numeric answers needs the text side to learn number semantics from under 1000 samples.
+Same data, other settings: mean Pool, batch 16, 6 epochs on 1000 samples (the quickstart's stage 1,
+64 held out): QA 7.14 -> 1.18, i2t 0.016 -> 0.047 (chance 0.028). Grid Pool, batch 32, 3 epochs:
+QA 7.13 -> 1.61, i2t 0.004 -> 0.043 (chance 0.019), 2.6 min.
+
+Image-to-text retrieval does NOT yet rise far above chance (about 2.4x). The answer is the contrastive
+text (T = A, paper eq. for T_i) and one image carries up to five questions of different categories, so
+the image alone cannot know which answer is its own. Heads trained for 30 epochs on frozen features
+(a probe, not this script) bound what this metric allows here: 0.07-0.09 even with a perfect text
+encoder (one-hot of the answer), 0.05-0.07 with the tiny LLM's text features (grid 0.066-0.074, mean
+0.047-0.062, 8x8 raw pixels 0.043-0.051). The contrastive term is still undertrained after 168 steps
+(L_con 3.56 vs ln 64 = 4.16 at the start).
 """
 
 from __future__ import annotations
@@ -45,6 +56,13 @@ def geoqa_from_maps(work: Path, scenes: int, samples: int, seed: int):
     return GeoQADataset(qa_dir)
 
 
+# On top of pretrain_tiny.yaml (which stays the quickstart's stage 1): a 4x4 grid Pool of the vision tokens
+# (the mean of a random tiny tower is nearly the same vector for every image), 64 in-batch negatives, a
+# held-out set of 256 so the retrieval numbers mean something, 4 epochs. Later key=value arguments win.
+EXAMPLE_OVERRIDES = ("backbone.config.vision_pool=grid", "backbone.config.pool_grid=4", "data.eval_size=256",
+                     "data.batch_size=64", "epochs=4", "eval_every=0")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", default="runs/pretrain_tiny")
@@ -65,7 +83,8 @@ def main() -> None:
     from geovla_core.recipe.stage1 import pretrain
 
     work = Path(args.work)
-    cfg = load_config(str(files("geovla_core") / "configs" / "pretrain_tiny.yaml"), args.overrides)
+    cfg = load_config(str(files("geovla_core") / "configs" / "pretrain_tiny.yaml"),
+                      [*EXAMPLE_OVERRIDES, *args.overrides])
     t0 = time.perf_counter()
     if args.synthetic:
         from geovla_core.recipe.synthetic import make_synthetic_geoqa
@@ -83,9 +102,10 @@ def main() -> None:
 
     corpus = [d["question"] for d in items] + [d["answer"] for d in items]
     tiny = dict(cfg.backbone.config.get("tiny") or {})
-    backbone = build_tiny_backbone("llava", corpus=corpus, **{"seed": cfg.seed, **tiny})
+    options = {k: v for k, v in cfg.backbone.config.items() if k in ("vision_pool", "pool_grid", "hidden_layer")}
+    backbone = build_tiny_backbone("llava", corpus=corpus, **{"seed": cfg.seed, **tiny, **options})
     n_params = sum(p.numel() for p in backbone.parameters())
-    print(f"backbone: tiny LLaVA {tiny}, {n_params / 1e6:.2f} M parameters")
+    print(f"backbone: tiny LLaVA {tiny} {options}, {n_params / 1e6:.2f} M parameters")
     torch.manual_seed(cfg.seed)
     t1 = time.perf_counter()
     result = pretrain(backbone, items, cfg, work / "stage1")
@@ -95,6 +115,9 @@ def main() -> None:
           f"{result.trainable_parameters} trainable parameters (LoRA + heads)")
     print(f"held-out ({cfg.data.eval_size} samples) image->text retrieval: {b['i2t_acc']:.3f} -> {a['i2t_acc']:.3f} "
           f"(chance {a['chance']:.3f}); text->image {b['t2i_acc']:.3f} -> {a['t2i_acc']:.3f}")
+    if "i2t_group_acc" in a:
+        print(f"  within the sample's own category: {b['i2t_group_acc']:.3f} -> {a['i2t_group_acc']:.3f} "
+              f"(chance {a['chance_group']:.3f})")
     print(f"held-out QA loss (per answer token): {b['qa_loss']:.3f} -> {a['qa_loss']:.3f}")
     steps = [r for r in result.history if "loss" in r]
     print("train curve (step: L_con, L_qa):", ", ".join(f"{r['step']}: {r['l_con']:.2f}, {r['l_qa']:.2f}"

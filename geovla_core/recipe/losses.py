@@ -45,12 +45,18 @@ def in_batch_accuracy(logits: torch.Tensor) -> tuple[float, float]:
     return (float((logits.argmax(1) == target).float().mean()), float((logits.argmax(0) == target).float().mean()))
 
 
-def retrieval_accuracy(logits: torch.Tensor, texts: Sequence[str]) -> dict[str, float]:
+def retrieval_accuracy(logits: torch.Tensor, texts: Sequence[str],
+                       groups: Sequence[str] | None = None) -> dict[str, float]:
     """Held-out retrieval over a gallery where several images may share one text.
 
     Image i retrieves correctly when its top text is *equal* to its own text (so duplicates of the
     same answer are not counted as mistakes); chance is the mean fraction of gallery texts equal to
     the query's. Text-to-image is scored the same way by the text of the retrieved image.
+
+    With ``groups`` (e.g. Geo-QA categories) it also reports ``i2t_group_acc`` / ``chance_group``:
+    image-to-text retrieval among the gallery texts of the query's own group only. For Geo-QA this
+    factors out which *question* an image was asked (the image alone cannot tell whether its answer
+    is about lane lines or the next intersection), leaving how well the image matches the answer.
     """
     n = len(texts)
     if logits.shape != (n, n):
@@ -60,4 +66,14 @@ def retrieval_accuracy(logits: torch.Tensor, texts: Sequence[str]) -> dict[str, 
     same = (label[:, None] == label[None, :]).float()
     i2t = float((label[logits.argmax(1)] == label).float().mean())
     t2i = float((label[logits.argmax(0)] == label).float().mean())
-    return {"i2t_acc": i2t, "t2i_acc": t2i, "chance": float(same.mean(1).mean())}
+    out = {"i2t_acc": i2t, "t2i_acc": t2i, "chance": float(same.mean(1).mean())}
+    if groups is not None:
+        if len(groups) != n:
+            raise ValueError(f"retrieval got {n} texts but {len(groups)} groups")
+        gid = {g: k for k, g in enumerate(dict.fromkeys(groups))}
+        group = torch.tensor([gid[g] for g in groups], device=logits.device)
+        in_group = group[:, None] == group[None, :]
+        best = logits.masked_fill(~in_group, float("-inf")).argmax(1)
+        out["i2t_group_acc"] = float((label[best] == label).float().mean())
+        out["chance_group"] = float(((same * in_group).sum(1) / in_group.sum(1)).mean())
+    return out

@@ -187,7 +187,8 @@ class _Run:
     # ----------------------------------------------------------------- evaluation
     @torch.no_grad()
     def evaluate(self) -> dict[str, float]:
-        """Held-out image-to-text retrieval over the whole held-out set, and the held-out QA loss."""
+        """Held-out image-to-text retrieval over the whole held-out set (and within each sample's category),
+        and the held-out QA loss."""
         if len(self.eval_idx) < 2:
             return {}
         self.model.eval()
@@ -209,8 +210,9 @@ class _Run:
         gathered = [idx[(p % n_local) * w + p // n_local] for p in range(len(idx))]
         keep = _first_occurrence(gathered, len(self.eval_idx))
         texts = [str(self.eval_data[gathered[k]]["text"]) for k in keep]
+        groups = [str(self.eval_data[gathered[k]].get("category", "")) for k in keep]
         logits = zi_all[keep] @ zt_all[keep].t()
-        metrics = retrieval_accuracy(logits, texts)
+        metrics = retrieval_accuracy(logits, texts, groups)
         metrics["qa_loss"] = float(D.all_reduce_sum(nll) / D.all_reduce_sum(count).clamp_min(1))
         self.model.train()
         return metrics

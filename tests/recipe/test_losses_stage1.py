@@ -57,6 +57,20 @@ def test_retrieval_counts_duplicate_texts_as_correct():
     m = retrieval_accuracy(logits, texts)
     assert m["i2t_acc"] == pytest.approx(2 / 3)
     assert m["chance"] == pytest.approx((2 / 3 + 2 / 3 + 1 / 3) / 3)
+    assert "i2t_group_acc" not in m
+
+
+def test_retrieval_within_groups_ignores_other_groups_texts():
+    texts = ["a", "b", "c", "d"]
+    groups = ["lane", "lane", "topology", "topology"]
+    logits = torch.tensor([[0.0, 0.5, 9.0, 0.0],  # best overall is "c" (other group); within lane: "b" -> wrong
+                           [0.0, 1.0, 9.0, 0.0],  # within lane: "b" -> correct
+                           [0.0, 0.0, 1.0, 0.0],  # "c" -> correct
+                           [9.0, 0.0, 0.0, 1.0]])  # best overall "a"; within topology: "d" -> correct
+    m = retrieval_accuracy(logits, texts, groups)
+    assert m["i2t_acc"] == pytest.approx(1 / 4)
+    assert m["i2t_group_acc"] == pytest.approx(3 / 4)
+    assert m["chance_group"] == pytest.approx(1 / 2) and m["chance"] == pytest.approx(1 / 4)
 
 
 def test_temperature_fixed_or_learned():

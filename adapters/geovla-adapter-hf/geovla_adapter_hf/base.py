@@ -41,6 +41,13 @@ class HFBackbone(nn.Module):
         image: target size and normalisation of the vision input.
         hidden_layer: which LLM layer F comes from (``-1``: the last, after the final norm).
         add_generation_prompt: end the driving prompt with the assistant turn opener, as at inference.
+        vision_pool: Pool of E_v(I) for stage 1's contrastive head. ``"mean"`` (the default): the mean of
+            the vision tokens. ``"grid"``: the patch tokens laid out on their spatial grid, averaged over
+            ``pool_grid`` (rows, cols) equal cells and the cell means concatenated, so
+            ``vision_feature_dim`` is ``hidden * rows * cols``. Still a pooling of the token sequence, but
+            it keeps coarse layout (where the road, lane lines and kerbs are), which a plain mean of a
+            small random tower washes out: its mean-pooled features are nearly collinear across images.
+        pool_grid: (rows, cols) of the ``grid`` pooling; an int is a square grid.
     """
 
     family: ClassVar[str] = ""
@@ -51,17 +58,20 @@ class HFBackbone(nn.Module):
     llm_root: ClassVar[str] = "model.language_model.layers"
 
     def __init__(self, model: nn.Module, tokenizer: Any, image: ImageSpec, *, hidden_layer: int = -1,
-                 add_generation_prompt: bool = True):
+                 add_generation_prompt: bool = True, vision_pool: str = "mean",
+                 pool_grid: int | Sequence[int] = (2, 2)):
         super().__init__()
         self.model = model
         self.tokenizer = tokenizer
         self.image_spec = image
         self.hidden_layer = int(hidden_layer)
         self.add_generation_prompt = bool(add_generation_prompt)
+        self.vision_pool, self.pool_grid = _check_pool(vision_pool, pool_grid, self.family)
         text_cfg = model.config.get_text_config()
         self.hidden_size = int(text_cfg.hidden_size)
         self.text_feature_dim = self.hidden_size
-        self.vision_feature_dim = self._vision_dim()
+        self.vision_feature_dim = self._vision_dim() * (self.pool_grid[0] * self.pool_grid[1]
+                                                        if self.vision_pool == "grid" else 1)
         if tokenizer.pad_token_id is None:
             raise ValidationError(f"{self.family}: the tokenizer has no pad token; set tokenizer.pad_token")
         if getattr(tokenizer, "chat_template", None) is None:
@@ -82,6 +92,10 @@ class HFBackbone(nn.Module):
 
     def _vision_tokens(self, images: torch.Tensor) -> torch.Tensor:
         """E_v(I): the vision encoder's output tokens, ``(B, N, vision_feature_dim)``."""
+        raise NotImplementedError
+
+    def _token_grid(self) -> tuple[int, int]:
+        """(rows, cols) of the patch tokens at the end of :meth:`_vision_tokens` (raster order), for ``grid`` pooling."""
         raise NotImplementedError
 
     def _expand_placeholder(self, n: int) -> str:
@@ -180,9 +194,20 @@ class HFBackbone(nn.Module):
         return BackboneOutput(hidden_states=self._select(out), attention_mask=mask)
 
     def pool_vision(self, images: torch.Tensor) -> torch.Tensor:
-        """Pool(E_v(I)): mean of the vision encoder's output tokens (all valid: images have a fixed size)."""
+        """Pool(E_v(I)): mean of the vision encoder's output tokens (all valid: images have a fixed size),
+        or with ``vision_pool="grid"`` the concatenated means over a coarse spatial grid of the patch tokens."""
         check_images(images)
-        return self._vision_tokens(images).mean(dim=1)
+        tokens = self._vision_tokens(images)
+        if self.vision_pool == "mean":
+            return tokens.mean(dim=1)
+        rows, cols = self._token_grid()
+        gr, gc = self.pool_grid
+        if rows < gr or cols < gc:
+            raise ValidationError(f"{self.family}: pool_grid {gr}x{gc} is finer than the {rows}x{cols} token grid")
+        patches = tokens[:, tokens.shape[1] - rows * cols:]  # a leading CLS token, if kept, is not on the grid
+        grid = patches.transpose(1, 2).reshape(tokens.shape[0], tokens.shape[2], rows, cols)
+        # adaptive pooling: equal cells when the grid divides, else PyTorch's overlapping-bin rule
+        return nn.functional.adaptive_avg_pool2d(grid, (gr, gc)).flatten(1)
 
     def pool_text(self, texts: Sequence[str]) -> torch.Tensor:
         """Pool(E_l(T)): the LLM on the text alone, mean of the chosen layer over non-padding tokens."""
@@ -225,7 +250,8 @@ class HFBackbone(nn.Module):
     # ------------------------------------------------------------------ I/O
     def geovla_meta(self) -> dict[str, Any]:
         return {"family": self.family, "format_version": FORMAT_VERSION, "image": self.image_spec.to_json(),
-                "hidden_layer": self.hidden_layer, "add_generation_prompt": self.add_generation_prompt}
+                "hidden_layer": self.hidden_layer, "add_generation_prompt": self.add_generation_prompt,
+                "vision_pool": self.vision_pool, "pool_grid": list(self.pool_grid)}
 
     def save_pretrained(self, directory: str | Path) -> Path:
         """Model weights (safetensors), tokenizer and ``geovla_backbone.json`` naming the family."""
@@ -252,10 +278,23 @@ class HFBackbone(nn.Module):
         tokenizer = AutoTokenizer.from_pretrained(path)
         image = ImageSpec.from_json(meta["image"]) if "image" in meta else cls.default_image_spec(
             model.config, read_preprocessor_config(path))
-        kwargs = {k: meta[k] for k in ("hidden_layer", "add_generation_prompt") if k in meta}
+        kwargs = {k: meta[k] for k in BACKBONE_OPTIONS if k in meta}
         kwargs.update(options)
         backbone = cls(model, tokenizer, image, **kwargs)
         return backbone.to(device) if device else backbone
+
+
+BACKBONE_OPTIONS = ("hidden_layer", "add_generation_prompt", "vision_pool", "pool_grid")
+VISION_POOLS = ("mean", "grid")
+
+
+def _check_pool(vision_pool: str, pool_grid: int | Sequence[int], family: str) -> tuple[str, tuple[int, int]]:
+    if vision_pool not in VISION_POOLS:
+        raise ConfigError(f"{family}: vision_pool must be one of {', '.join(VISION_POOLS)}, got {vision_pool!r}")
+    grid = (pool_grid, pool_grid) if isinstance(pool_grid, int) else tuple(pool_grid)
+    if len(grid) != 2 or not all(isinstance(g, int) and g >= 1 for g in grid):
+        raise ConfigError(f"{family}: pool_grid must be a positive int or [rows, cols], got {pool_grid!r}")
+    return vision_pool, (int(grid[0]), int(grid[1]))
 
 
 def read_meta(path: Path) -> dict[str, Any] | None:

@@ -41,6 +41,10 @@ class LlavaBackbone(HFBackbone):
     def _vision_inputs(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
         return {"pixel_values": resize_normalise(images, self.image_spec, self.dtype, self.device)}
 
+    def _token_grid(self) -> tuple[int, int]:
+        p = self.model.config.vision_config.patch_size
+        return self.image_spec.height // p, self.image_spec.width // p
+
     def _vision_tokens(self, images: torch.Tensor) -> torch.Tensor:
         layer = self.model.config.vision_feature_layer
         out = self.model.model.vision_tower(self._vision_inputs(images)["pixel_values"], output_hidden_states=True)
@@ -84,6 +88,12 @@ class Qwen2VLBackbone(HFBackbone):
         x = resize_normalise(images, self.image_spec, self.dtype, self.device)
         flat, grid = qwen_patchify(x, v.patch_size, v.spatial_merge_size, v.temporal_patch_size)
         return {"pixel_values": flat, "image_grid_thw": grid}
+
+    def _token_grid(self) -> tuple[int, int]:
+        # the merger's output is in raster order over the merged grid (qwen_patchify orders merge windows so)
+        v = self._vcfg()
+        side = v.patch_size * v.spatial_merge_size
+        return self.image_spec.height // side, self.image_spec.width // side
 
     def _extra_inputs(self, input_ids: torch.Tensor) -> dict[str, torch.Tensor]:
         return {"mm_token_type_ids": (input_ids == self.image_token_id).to(torch.int)}
@@ -132,6 +142,10 @@ class InternVLBackbone(HFBackbone):
 
     def _expand_placeholder(self, n: int) -> str:
         return "<img>" + self.image_token * n + "</img>"
+
+    def _token_grid(self) -> tuple[int, int]:
+        ph, pw = _pair(self.model.config.vision_config.patch_size)
+        return self.image_spec.height // ph, self.image_spec.width // pw
 
     def _vision_inputs(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
         return {"pixel_values": resize_normalise(images, self.image_spec, self.dtype, self.device)}

@@ -25,7 +25,7 @@ FAMILY_DESCRIPTIONS = {
 
 geovla_api = ">=1.0,<2"
 
-_OPTIONS = {"dtype", "device", "hidden_layer", "add_generation_prompt"}
+_OPTIONS = {"dtype", "device", "hidden_layer", "add_generation_prompt", "vision_pool", "pool_grid"}
 _SOURCES = {"pretrained", "model_config", "tiny"}
 
 
@@ -45,7 +45,7 @@ def make_factory(family: str) -> Callable[[dict | None], Any]:
         sources = _SOURCES & set(cfg)
         if len(sources) != 1:
             raise ConfigError(f"backbone '{cls.family}': give exactly one of {', '.join(sorted(_SOURCES))}")
-        options = {k: cfg[k] for k in ("hidden_layer", "add_generation_prompt") if k in cfg}
+        options = {k: cfg[k] for k in _OPTIONS - {"dtype", "device"} if k in cfg}
         if "pretrained" in cfg:
             path = Path(cfg["pretrained"]).expanduser()
             if not path.is_dir():
@@ -54,7 +54,7 @@ def make_factory(family: str) -> Callable[[dict | None], Any]:
         if "tiny" in cfg:
             from .tiny import build_tiny_backbone
 
-            backbone = build_tiny_backbone(cls.family, **dict(cfg["tiny"] or {}))
+            backbone = build_tiny_backbone(cls.family, **{**options, **dict(cfg["tiny"] or {})})
         else:
             backbone = _from_model_config(cls, cfg, options)
         backbone.to(dtype=parse_dtype(cfg.get("dtype", "float32")))

@@ -107,7 +107,7 @@ def build_tiny_backbone(family: str = "llava", out_dir: str | Path | None = None
                         seed: int = 0, *, vision: str = "clip", llm: str = "llama",
                         image_size: int | tuple[int, int] = 96, patch_size: int = 16, vision_hidden: int = 64,
                         llm_hidden: int = 128, layers: int = 2, vocab_size: int = 1024,
-                        init_std: float | None = None) -> HFBackbone:
+                        init_std: float | None = None, **options: Any) -> HFBackbone:
     """A tiny random backbone of ``family`` (``save_pretrained`` into ``out_dir`` when given).
 
     Arguments:
@@ -116,6 +116,7 @@ def build_tiny_backbone(family: str = "llava", out_dir: str | Path | None = None
         seed: seeds the weight initialisation; the same seed and corpus give the same backbone.
         vision, llm: for ``llava``, the vision tower (``clip`` / ``siglip``) and the LLM (``llama`` / ``qwen2``).
         init_std: the LLM's weight-init std; default ``llm_hidden ** -0.5`` (see :func:`tiny_model_config`).
+        options: :class:`HFBackbone` options (``hidden_layer``, ``vision_pool``, ``pool_grid``...).
     """
     if family not in FAMILIES:
         raise ValidationError(f"unknown backbone family '{family}'; known: {', '.join(FAMILIES)}")
@@ -129,7 +130,7 @@ def build_tiny_backbone(family: str = "llava", out_dir: str | Path | None = None
         model = cls.model_class(cfg).eval()
     finally:
         torch.random.set_rng_state(state)
-    backbone = cls(model, tok, _image_spec(family, vision, image_size))
+    backbone = cls(model, tok, _image_spec(family, vision, image_size), **options)
     if out_dir is not None:
         backbone.save_pretrained(out_dir)
     return backbone

@@ -131,3 +131,32 @@ def test_bad_input_is_a_clear_error(backbone):
         backbone.encode(_images(), ["only one"])
     with pytest.raises(ValidationError, match="answers"):
         backbone.qa_loss(_images(), ["a", "b"], ["x"])
+
+
+def test_grid_pooling_concatenates_cell_means_of_the_token_grid(backbone):
+    """``vision_pool="grid"``: per-cell means of the patch tokens in raster order; their mean is the plain
+    mean when no CLS token is pooled, and the setting survives save/load."""
+    grid = type(backbone)(backbone.model, backbone.tokenizer, backbone.image_spec, vision_pool="grid", pool_grid=2)
+    assert grid.vision_feature_dim == 4 * backbone.vision_feature_dim
+    images = _images(seed=3)
+    with torch.no_grad():
+        tokens = grid._vision_tokens(images)
+        rows, cols = grid._token_grid()
+        pooled = grid.pool_vision(images).view(2, -1, 2, 2)  # (B, C, gr, gc)
+        patches = tokens[:, tokens.shape[1] - rows * cols:].reshape(2, rows, cols, -1)
+    top_left = patches[:, : rows // 2, : cols // 2].mean(dim=(1, 2))
+    assert torch.allclose(pooled[..., 0, 0], top_left, atol=1e-5)
+    assert torch.allclose(pooled.mean(dim=(2, 3)), patches.mean(dim=(1, 2)), atol=1e-5)
+    assert grid.geovla_meta()["vision_pool"] == "grid" and grid.geovla_meta()["pool_grid"] == [2, 2]
+
+
+def test_grid_pooling_bad_settings_are_clear_errors(backbone):
+    from geovla_core import ConfigError
+
+    with pytest.raises(ConfigError, match="vision_pool"):
+        type(backbone)(backbone.model, backbone.tokenizer, backbone.image_spec, vision_pool="max")
+    with pytest.raises(ConfigError, match="pool_grid"):
+        type(backbone)(backbone.model, backbone.tokenizer, backbone.image_spec, vision_pool="grid", pool_grid=[0, 2])
+    fine = type(backbone)(backbone.model, backbone.tokenizer, backbone.image_spec, vision_pool="grid", pool_grid=64)
+    with pytest.raises(ValidationError, match="finer than"):
+        fine.pool_vision(_images())
