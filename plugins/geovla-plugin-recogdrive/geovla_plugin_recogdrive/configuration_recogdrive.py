@@ -28,6 +28,7 @@ class ReCogDriveConfig:
     ffn_dim: int = 0  # SwiGLU hidden size; 0 = 8/3 * d_model rounded to a multiple of 8
     train_timesteps: int = 100
     inference_steps: int = 5
+    noise_repeats: int = 1  # (timestep, noise) draws per sample and training step, sharing its context
     sample_seed: int = 0  # initial DDIM noise is drawn from this seed, so inference is deterministic
     target_ranges: tuple[tuple[float, float], ...] = TARGET_RANGES
     history_scale: float = 10.0
@@ -40,7 +41,7 @@ class ReCogDriveConfig:
 
     def validate(self) -> None:
         for name in ("num_poses", "history_len", "d_model", "num_layers", "num_heads", "train_timesteps",
-                     "inference_steps"):
+                     "inference_steps", "noise_repeats"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
                 raise ConfigError(f"recogdrive config field '{name}' must be a positive integer, got {value!r}")

@@ -28,3 +28,10 @@ def ego_status(ego_state: torch.Tensor, command: torch.Tensor, state_scale: floa
     """NAVSIM's 8-d status: command one-hot (4), velocity (2), acceleration (2) (the latter scaled)."""
     one_hot = torch.nn.functional.one_hot(command.long(), 4).to(ego_state.dtype)
     return torch.cat([one_hot, ego_state / state_scale], -1)
+
+
+def constant_velocity(ego_state: torch.Tensor, num_poses: int, interval_s: float) -> torch.Tensor:
+    """``(B, num_poses, 3)`` poses of keeping the current ego-frame velocity ``ego_state[:, :2]``, heading 0."""
+    t = interval_s * torch.arange(1, num_poses + 1, device=ego_state.device, dtype=ego_state.dtype)
+    xy = ego_state[:, None, :2] * t[None, :, None]
+    return torch.cat([xy, torch.zeros_like(xy[..., :1])], -1)

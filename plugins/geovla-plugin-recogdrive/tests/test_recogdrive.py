@@ -79,7 +79,7 @@ def test_blocks_alternate_and_start_as_identity(backbone, dataset):
     tokens, c = torch.randn(2, 8, 64), torch.randn(2, 64)
     ctx = dec.feature_encoder(feats.hidden_states)
     for block in dec.blocks:  # adaLN-Zero gates are zero at init
-        torch.testing.assert_close(block(tokens, c, ctx, feats.attention_mask.bool()), tokens)
+        torch.testing.assert_close(block(tokens, c, block.context_kv(ctx), feats.attention_mask.bool()), tokens)
 
 
 def test_cross_attention_ignores_masked_tokens(backbone, dataset):
