@@ -28,12 +28,18 @@ pretrain:                  # stage 1 (Geo-VLA only); ~3 min on 1 CPU thread (mea
   data: {batch_size: 16, eval_size: 64}
   optim: {lr: 2.0e-3, warmup_steps: 10, grad_clip: 1.0}
 finetune:                  # stage 2, identical for baseline and Geo-VLA
-  epochs: 12
+  epochs: 12               # ~35-60 s per run on 2 idle cores (measured: ReCogDrive with 4 noise draws ~56 s)
   batch_size: 32
   device: cpu
   log_every: 20
-  optim: {lr: 1.0e-3, weight_decay: 1.0e-4, betas: [0.9, 0.95], warmup_steps: 20, grad_clip: 1.0}
+  # 2e-3: at 1e-3 both decoders were still underfitting the training scenes after 12 epochs
+  optim: {lr: 2.0e-3, weight_decay: 1.0e-4, betas: [0.9, 0.95], warmup_steps: 20, grad_clip: 1.0}
   cache: {enabled: true}
 planners:                  # registered planner name -> factory config (decoder sizes)
-  recogdrive: {d_model: 64, num_layers: 4, num_heads: 4}
-  dynvla: {d_model: 64, num_layers: 2, num_heads: 4}
+  # 4 (timestep, noise) draws per scene and step share one context: the diffusion loss sees 4x the
+  # noise levels per backbone feature for ~1.3x the step cost
+  recogdrive: {d_model: 64, num_layers: 4, num_heads: 4, noise_repeats: 4}
+  # FAST sized for ~1k trajectories: scale 2 keeps the round-trip error ~0.3 m (max 1.1 m) with no clipping
+  # up to 34 m/s (scale 10 / clip 320 clipped every plan above 22 m/s, 27 m error), ~50 distinct first
+  # tokens instead of ~180, and a 256-token BPE vocabulary (63 merges) instead of 1024
+  dynvla: {d_model: 64, num_layers: 2, num_heads: 4, dct_scale: 2.0, max_coefficient: 96, vocab_size: 256}

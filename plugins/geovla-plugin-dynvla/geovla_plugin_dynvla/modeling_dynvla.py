@@ -2,7 +2,7 @@
 
 Sequence fed to a causal transformer decoder that cross-attends to the backbone tokens F::
 
-    [history] [ego state] [command] <BOA> a_1 ... a_L <EOA>
+    [history] [ego state] [command] [CV DC_x] [CV DC_y] <BOA> a_1 ... a_L <EOA>
 
 Training is next-token cross-entropy on ``a_1 .. a_L <EOA>`` (the conditioning prefix is never a
 target). Inference is greedy decoding constrained so that the tokens always cover exactly ``3 n``
@@ -25,7 +25,7 @@ from geovla_core import BackboneOutput, ValidationError
 from .configuration_dynvla import DynVLAConfig
 from .processing_dynvla import FASTActionTokenizer
 
-_PREFIX = 3  # history, ego state, command
+_PREFIX = 5  # history, ego state, command, constant-velocity DC_x and DC_y symbols
 
 
 def _mlp(d_in: int, d: int) -> nn.Sequential:
@@ -56,7 +56,12 @@ class DynVLADecoder(nn.Module):
                                            activation="gelu", batch_first=True, norm_first=True)
         self.transformer = nn.TransformerDecoder(layer, config.num_layers)
         self.norm = nn.LayerNorm(d)
-        self.lm_head = nn.Linear(d, self.total_vocab)
+        # tied input/output embeddings (as in the LMs DynVLA builds on): logits = token_emb(h) + lm_bias. With
+        # them, copying a prefix symbol (the constant-velocity DC coefficient below) into the output is one
+        # attention hop, not a per-class mapping that ~1k training trajectories cannot teach. (A bias of its
+        # own rather than a shared nn.Linear: safetensors refuses tensors shared between two keys.)
+        self.lm_bias = nn.Parameter(torch.zeros(self.total_vocab))
+        nn.init.normal_(self.token_emb.weight, std=d ** -0.5)  # unit-scale logits at init (N(0, 1) rows give ~sqrt(d))
         lengths = np.concatenate([self.tokenizer.token_lengths(), np.zeros(3, dtype=np.int64)])
         self.register_buffer("token_len", torch.from_numpy(lengths), persistent=False)
 
@@ -74,10 +79,25 @@ class DynVLADecoder(nn.Module):
         c = self.config
         h = self.history_mlp(history.flatten(1).float() / c.history_scale)
         s = self.state_mlp(ego_state.float() / c.state_scale)
-        return torch.stack([h, s, self.command_emb(command.long())], 1)  # (B, 3, d)
+        cv = self.token_emb(self.constant_velocity_symbols(ego_state))  # (B, 2, d)
+        return torch.cat([torch.stack([h, s, self.command_emb(command.long())], 1), cv], 1)  # (B, 5, d)
+
+    def constant_velocity_symbols(self, ego_state: torch.Tensor) -> torch.Tensor:
+        """``(B, 2)`` token ids of the quantised DC coefficients (x, y) of keeping the current velocity.
+
+        A constant-velocity plan has constant per-step deltas, so its FAST code is just these two DC
+        symbols (every other coefficient is 0): the current speed, written in the action vocabulary.
+        """
+        t = self.config.interval_s * np.arange(1, self.num_poses + 1)
+        vel = ego_state[:, :2].detach().double().cpu().numpy()
+        poses = np.zeros((vel.shape[0], self.num_poses, 3))
+        poses[:, :, :2] = vel[:, None, :] * t[None, :, None]
+        q = self.tokenizer.to_coefficients(poses)[:, :2]
+        ids = [[self.tokenizer.symbol_id(int(v)) for v in row] for row in q]
+        return torch.tensor(ids, dtype=torch.long, device=ego_state.device)
 
     def _memory(self, features: BackboneOutput) -> tuple[torch.Tensor, torch.Tensor]:
-        memory = self.feature_proj(features.hidden_states.to(self.lm_head.weight.dtype))
+        memory = self.feature_proj(features.hidden_states.to(self.token_emb.weight.dtype))
         return memory, ~features.attention_mask.bool()
 
     def _logits(self, prefix: torch.Tensor, tokens: torch.Tensor, memory: torch.Tensor,
@@ -86,7 +106,7 @@ class DynVLADecoder(nn.Module):
         x = x + self.pos_emb(torch.arange(x.shape[1], device=x.device))
         causal = nn.Transformer.generate_square_subsequent_mask(x.shape[1], device=x.device, dtype=x.dtype)
         y = self.transformer(x, memory, tgt_mask=causal, tgt_is_causal=True, memory_key_padding_mask=memory_pad)
-        return self.lm_head(self.norm(y))
+        return nn.functional.linear(self.norm(y), self.token_emb.weight, self.lm_bias)
 
     def target_tokens(self, target: torch.Tensor) -> torch.Tensor:
         """Expert trajectories -> ``(B, L + 1)`` token ids ending in ``<EOA>``, padded with ``<PAD>``."""

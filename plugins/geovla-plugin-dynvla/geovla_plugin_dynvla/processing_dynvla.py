@@ -70,6 +70,11 @@ class FASTActionTokenizer:
     def _chars(self, row: np.ndarray) -> str:
         return "".join(chr(_BASE_CODEPOINT + int(v) + self.clip) for v in row)
 
+    def symbol_id(self, value: int) -> int:
+        """Token id of the single quantised value ``value`` (clipped to the alphabet)."""
+        value = max(-self.clip, min(self.clip, int(value)))
+        return int(self.tokenizer.token_to_id(chr(_BASE_CODEPOINT + value + self.clip)))
+
     def alphabet(self) -> list[str]:
         return [chr(_BASE_CODEPOINT + i) for i in range(2 * self.clip + 1)]
 

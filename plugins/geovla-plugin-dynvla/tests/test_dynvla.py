@@ -61,9 +61,9 @@ def test_decoding_always_yields_a_valid_trajectory(backbone, dataset, bias_to):
         if bias_to != "random":
             target = {"eoa": dec.eoa_id, "pad": dec.pad_id, "boa": dec.boa_id,
                       "longest": int(dec.token_len[: dec.pad_id].argmax())}[bias_to]
-            dec.lm_head.bias[target] = 1e4  # an adversarial decoder that always wants this token
+            dec.lm_bias[target] = 1e4  # an adversarial decoder that always wants this token
         else:
-            dec.lm_head.weight.normal_(0, 5.0)
+            dec.token_emb.weight.normal_(0, 5.0)
     poses = dec.predict(*batch(planner, dataset[:6])[:4])
     assert poses.shape == (6, 8, 3) and torch.isfinite(poses).all()
     traj = planner.plan(dataset[0][0])
@@ -95,7 +95,7 @@ def test_save_load_round_trip_gives_identical_outputs(backbone, dataset, backbon
     torch.manual_seed(0)
     planner = build_planner({"backbone": backbone, **TINY})
     with torch.no_grad():
-        planner.decoder.lm_head.weight.normal_(0, 1.0)
+        planner.decoder.token_emb.weight.normal_(0, 1.0)
     planner.save_pretrained(tmp_path / "p")
     assert (tmp_path / "p" / "decoder.safetensors").is_file()
     loaded = get_registry("planner").get("dynvla")({"pretrained": str(tmp_path / "p")})
