@@ -251,6 +251,9 @@ def main() -> None:
           f"{result.trainable_parameters} trainable parameters (LoRA + heads)")
     print(f"held-out ({cfg.data.eval_size} samples) image->text retrieval: {b['i2t_acc']:.3f} -> {a['i2t_acc']:.3f} "
           f"(chance {a['chance']:.3f}); text->image {b['t2i_acc']:.3f} -> {a['t2i_acc']:.3f}")
+    for k in (5, 10):
+        if f"i2t_r{k}" in a:
+            print(f"  Recall@{k}: {b[f'i2t_r{k}']:.3f} -> {a[f'i2t_r{k}']:.3f} (chance {a[f'chance_r{k}']:.3f})")
     if "i2t_group_acc" in a:
         print(f"  within the sample's own category: {b['i2t_group_acc']:.3f} -> {a['i2t_group_acc']:.3f} "
               f"(chance {a['chance_group']:.3f})")

@@ -46,7 +46,7 @@ def in_batch_accuracy(logits: torch.Tensor) -> tuple[float, float]:
 
 
 def retrieval_accuracy(logits: torch.Tensor, texts: Sequence[str],
-                       groups: Sequence[str] | None = None) -> dict[str, float]:
+                       groups: Sequence[str] | None = None, ks: Sequence[int] = (5, 10)) -> dict[str, float]:
     """Held-out retrieval over a gallery where several images may share one text.
 
     Image i retrieves correctly when its top text is *equal* to its own text (so duplicates of the
@@ -57,6 +57,10 @@ def retrieval_accuracy(logits: torch.Tensor, texts: Sequence[str],
     image-to-text retrieval among the gallery texts of the query's own group only. For Geo-QA this
     factors out which *question* an image was asked (the image alone cannot tell whether its answer
     is about lane lines or the next intersection), leaving how well the image matches the answer.
+
+    For each k in ``ks`` (smaller than the gallery) it also reports ``i2t_r{k}``, image-to-text Recall@k
+    (an equal text among the image's k best), and ``chance_r{k}``, its exact expectation for a random
+    ranking given the duplicates (see :func:`chance_recall_at_k`).
     """
     n = len(texts)
     if logits.shape != (n, n):
@@ -67,6 +71,10 @@ def retrieval_accuracy(logits: torch.Tensor, texts: Sequence[str],
     i2t = float((label[logits.argmax(1)] == label).float().mean())
     t2i = float((label[logits.argmax(0)] == label).float().mean())
     out = {"i2t_acc": i2t, "t2i_acc": t2i, "chance": float(same.mean(1).mean())}
+    for k in ks:
+        if k < n:
+            out[f"i2t_r{k}"] = recall_at_k(logits, label, k)
+            out[f"chance_r{k}"] = chance_recall_at_k(same.sum(1), n, k)
     if groups is not None:
         if len(groups) != n:
             raise ValueError(f"retrieval got {n} texts but {len(groups)} groups")
@@ -77,3 +85,19 @@ def retrieval_accuracy(logits: torch.Tensor, texts: Sequence[str],
         out["i2t_group_acc"] = float((label[best] == label).float().mean())
         out["chance_group"] = float(((same * in_group).sum(1) / in_group.sum(1)).mean())
     return out
+
+
+def recall_at_k(logits: torch.Tensor, label: torch.Tensor, k: int) -> float:
+    """Fraction of rows whose ``k`` highest-scoring columns include one with the row's own label."""
+    top = logits.topk(k, dim=1).indices
+    return float((label[top] == label[:, None]).any(1).float().mean())
+
+
+def chance_recall_at_k(matches: torch.Tensor, n: int, k: int) -> float:
+    """Expected Recall@k of a uniformly random ranking of an ``n``-text gallery in which query i has
+    ``matches[i]`` equal texts (itself included): ``1 - C(n - m, k) / C(n, k)``, averaged over queries."""
+    m = matches.double()
+    # C(n-m, k) / C(n, k) = prod_{j<k} (n - m - j) / (n - j), zero once a factor reaches zero
+    j = torch.arange(k, dtype=torch.float64, device=m.device)
+    miss = ((n - m[:, None] - j).clamp_min(0) / (n - j)).prod(1)
+    return float((1 - miss).mean())

@@ -60,6 +60,24 @@ def test_retrieval_counts_duplicate_texts_as_correct():
     assert "i2t_group_acc" not in m
 
 
+def test_recall_at_k_and_its_chance_level():
+    texts = ["a", "a", "b", "c"]
+    logits = torch.tensor([[0.0, 0.0, 2.0, 1.0],  # top-2 "b", "c": miss at k=2
+                           [3.0, 0.0, 2.0, 1.0],  # top-2 "a", "b": hit
+                           [0.5, 0.0, -1.0, 1.0],  # top-2 "c", "a" -> miss
+                           [0.0, 0.0, 2.0, 1.0]])  # top-2 "b", "c": hit
+    m = retrieval_accuracy(logits, texts, ks=(2, 4))
+    assert m["i2t_r2"] == pytest.approx(2 / 4)
+    assert "i2t_r4" not in m  # k must be smaller than the gallery
+    # chance: 1 - C(n-m, 2) / C(n, 2) with n = 4; m = 2 -> 1 - 1/6, m = 1 -> 1 - 3/6
+    assert m["chance_r2"] == pytest.approx((2 * (5 / 6) + 2 * (1 / 2)) / 4)
+    # the closed form agrees with brute force over random rankings
+    from geovla_core.recipe.losses import chance_recall_at_k
+    g = torch.Generator().manual_seed(0)
+    hits = sum(bool({0, 1} & set(torch.randperm(9, generator=g)[:3].tolist())) for _ in range(4000)) / 4000
+    assert chance_recall_at_k(torch.tensor([2]), 9, 3) == pytest.approx(hits, abs=0.03)
+
+
 def test_retrieval_within_groups_ignores_other_groups_texts():
     texts = ["a", "b", "c", "d"]
     groups = ["lane", "lane", "topology", "topology"]
