@@ -2,13 +2,47 @@
 
     python examples/pretrain_tiny.py [--work runs/pretrain_tiny] [--geoqa DIR] [key=value ...]
 
-1. ``geovla scenes build`` + ``geovla qa build`` on the maps shipped in geovla_core/data/maps
-   (cached in --work; or ``--geoqa`` an existing Geo-QA directory), or ``--synthetic`` for drawn road views;
+1. ``geovla scenes build --n 10000`` + ``geovla qa build --n 12000`` on the maps shipped in
+   geovla_core/data/maps (7,454 distinct camera views; ~6.5 min once with 2 workers, cached in --work), or
+   ``--geoqa`` an existing Geo-QA directory, or ``--synthetic`` for drawn road views;
 2. the quickstart's tiny CLIP + Llama LLaVA backbone (``backbone.config.tiny`` of the config: 64x64 images,
    patch 8, widths 64/96, 2 layers, tokenizer trained on the QA text);
 3. ``pretrain`` with geovla_core/configs/pretrain_tiny.yaml (= the quickstart's ``pretrain:``) plus
-   ``EXAMPLE_OVERRIDES`` below; prints held-out image-to-text retrieval accuracy (overall and within the
-   sample's category, each against its chance level) and the held-out QA loss, before and after.
+   ``EXAMPLE_OVERRIDES`` below; prints held-out image-to-text retrieval (Recall@1, @5, @10 over the 256
+   held-out samples, and Recall@1 within the sample's category, each against its exact chance level),
+   text-to-image Recall@1 and the held-out QA loss, before and after.
+
+Measured (session 4) on that 12,000-sample set, 256 samples held out BY IMAGE (no held-out view is ever
+trained on), 1 torch thread on a 2-core machine, every run seeded:
+
+    run                            i2t R@1 (chance)     R@5 (chance)   R@10 (chance)  within cat. (chance)  t2i   QA loss  min
+    this script (4 epochs, 732 st.)  .012 -> .098 (.017)  .234 (.079)    .359 (.147)    .293 (.082)         .051   2.01   6.8-8
+      seed=1 (other split/order)     .004 -> .051 (.015)  .160 (.072)    .242 (.136)    .238 (.075)         .039   1.66    8
+    epochs=6                         .012 -> .094 (.017)  .293 (.079)    .418 (.147)    .328 (.082)         .066   1.61   10.1
+      epochs=6 seed=1                .004 -> .059 (.015)  .207 (.072)    .270 (.136)    .227 (.075)         .023   1.33    9.7
+    loss.qa_every=2 (4 epochs)       .012 -> .086 (.017)       -              -         .309 (.082)         .082   1.15   10.6
+    loss.qa_every=2 epochs=2         .012 -> .070 (.017)       -              -         .207 (.082)         .102   1.83    5
+
+(A from-scratch run of this script as committed, data built by it, gave the first row exactly: 13.5 min in
+all, 6.5 of them building the data. R@5/R@10 were added after the qa_every=2 rows ran. ``seed`` changes the held-out draw, the heads, LoRA
+and the data order; the tiny tower's own ``seed`` stays that of ``backbone.config.tiny``.)
+
+What this shows. Retrieval of the exact answer text rises from below chance to 3.4-5.8x chance at
+Recall@1 (.051-.098 against .015-.017), 2.2-3.7x at Recall@5 and 3.0-4.0x within the sample's own
+category; the QA loss falls 7.1 -> 1.3-2.0 nats. The previous default (3,000 samples, 1,667 views; the
+table below) gave 2-4x at Recall@1 and 2.3-3.1x within category: 4.5x the camera views did more than any
+change to the recipe tried before. Two ceilings put these numbers in proportion. (1) The image cannot
+know which of its questions was asked, so an oracle image embedding that knows every answer of its view
+scores at most ~.45 overall on this split, 1.0 within category. (2) Answers state numbers to 0.1 m or
+1 degree (750-1,755 distinct texts), and examples/retrieval_decomposition.py shows the image side is
+what limits: with a perfect image side (the record's ``truth``) the tiny random text path alone retrieves
+.65 within category, while with a perfect text side heads on pixels or on the frozen tower reach only
+.27-.29 (2000 steps, these 7,454 views), and training the whole tower against the truth side gave .28;
+the full stage-1 run's .23-.33 within category sits at that ceiling. So with a from-scratch tiny
+tower, how much metric road geometry a few thousand 64x128 rendered views teach is the limit; a vendor
+pretrained tower (the adapters load any from a local path) is what the paper's backbones bring.
+
+Earlier measurements, on the previous default data (kept for the record):
 
 Measured with ``--geoqa`` of ``geovla qa build --n 3000 --kind static --seed 0`` on 2000 map scenes (3000
 samples, 1667 images, 750 distinct answers), 1 torch thread on a 2-core machine shared with other runs
@@ -21,11 +55,11 @@ as before (mean fraction of gallery texts equal to the query's):
     A  previous settings (4 epochs, QA every step)               .004 -> .043       .043 -> .168       2.16    4.3
     C  A + heads.standardize                                      .004 -> .070       .043 -> .168       2.28    4.6
     D  C + loss.qa_every=2, 6 epochs (same time, 252 steps)       .004 -> .043       .043 -> .184       2.39    4.8
-    E  D + LoRA on the patch-embedding conv  (= this script)      .008 -> .039       .043 -> .230       2.52    4.4
+    E  D + LoRA on the patch-embedding conv  (= previous default)    .008 -> .039       .043 -> .230       2.52    4.4
     E, seed=1 (another held-out draw: chance .015 / .074)         .004 -> .062       .039 -> .227       2.44    6.2
     E  split by sample instead (chance .019 / .091)               .008 -> .031       .039 -> .160       2.36    6.7
     E  on 6000 samples / 4044 images, 3 epochs (chance .019/.094) .008 -> .047       .027 -> .156       1.96    5.9
-    (E rerun from this script as committed: the same numbers; 4.4 min, 5.8 in its first run beside other jobs.)
+    (E rerun from the script as then committed: the same numbers; 4.4 min, 5.8 in its first run beside other jobs.)
     Tried, no better: contrastive warm-up of 40 steps (.047/.203, QA 2.89); no image twice in a batch
     (data.unique_images: .039/.172); LoRA lr 7e-4 with heads at 2e-3 (.035/.191, QA 3.79); the vision
     tower's LoRA alone at 5e-4 (optim.lr_by_prefix: .039/.199, QA 2.49); heads at 5e-3 (slower L_con,
@@ -88,14 +122,14 @@ from importlib.resources import files
 from pathlib import Path
 
 
-def geoqa_from_maps(work: Path, scenes: int, samples: int, seed: int):
+def geoqa_from_maps(work: Path, scenes: int, samples: int, seed: int, workers: int = 1):
     from geovla_core.cli.main import main as geovla
     from geovla_core.qa.dataset import GeoQADataset
 
     scene_dir, qa_dir = work / "scenes", work / "geoqa"
     if not (scene_dir / "scenes.jsonl").exists() and not any(scene_dir.glob("*.jsonl")):
         assert geovla(["scenes", "build", "--out", str(scene_dir), "--n", str(scenes), "--seed", str(seed),
-                       "--overwrite"]) == 0
+                       "--workers", str(workers), "--overwrite"]) == 0
     if not (qa_dir / "geo_qa.jsonl").exists():
         assert geovla(["qa", "build", "--scenes", str(scene_dir), "--out", str(qa_dir), "--n", str(samples),
                        "--seed", str(seed)]) == 0
@@ -105,12 +139,12 @@ def geoqa_from_maps(work: Path, scenes: int, samples: int, seed: int):
 # On top of pretrain_tiny.yaml (which stays the quickstart's stage 1): a 4x4 grid Pool of the vision tokens
 # (the mean of a random tiny tower is nearly the same vector for every image), pooled features standardised
 # by their training statistics, LoRA also on the patch-embedding conv, 64 in-batch negatives, the QA term on
-# every second step (a QA step costs ~3x a contrastive one) for 6 epochs, 256 held out by image so the
+# every fourth step (a QA step costs ~3x a contrastive one) for 4 epochs, 256 held out by image so the
 # retrieval numbers mean something. Later key=value arguments win.
 EXAMPLE_OVERRIDES = ("backbone.config.vision_pool=grid", "backbone.config.pool_grid=4", "data.eval_size=256",
-                     "data.batch_size=64", "data.split=image", "heads.standardize=true", "loss.qa_every=2",
+                     "data.batch_size=64", "data.split=image", "heads.standardize=true", "loss.qa_every=4",
                      "lora.extra_targets=[model.model.vision_tower.embeddings.patch_embedding]",
-                     "epochs=6", "eval_every=0", "log_every=1")  # log_every=1: both kinds of step reach the curve
+                     "epochs=4", "eval_every=0", "log_every=1")  # log_every=1: both kinds of step reach the curve
 
 
 # pretrain_vision_tower options of --vision-pretrain-steps (SimMIM, linear head, plain pixel targets)
@@ -183,8 +217,9 @@ def frozen_feature_probe(backbone, items, cfg, steps: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", default="runs/pretrain_tiny")
-    ap.add_argument("--scenes", type=int, default=300)
-    ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--scenes", type=int, default=10000, help="scenes to build from the bundled maps (cached in --work)")
+    ap.add_argument("--samples", type=int, default=12000, help="Geo-QA samples drawn from them (cached in --work)")
+    ap.add_argument("--workers", type=int, default=2, help="processes for building the scenes (same result for any)")
     ap.add_argument("--geoqa", default=None, help="an existing Geo-QA directory (skips building scenes and QA)")
     ap.add_argument("--synthetic", action="store_true", help="drawn road views instead of Geo-QA from maps")
     ap.add_argument("--threads", type=int, default=1,
@@ -218,7 +253,7 @@ def main() -> None:
 
         dataset, source = GeoQADataset(args.geoqa), f"Geo-QA in {args.geoqa}"
     else:
-        dataset, source = geoqa_from_maps(work, args.scenes, args.samples, cfg.seed), "Geo-QA from the bundled maps"
+        dataset, source = geoqa_from_maps(work, args.scenes, args.samples, cfg.seed, args.workers), "Geo-QA from the bundled maps"
     items = [dataset[i] for i in range(len(dataset))]  # decode the images once
     print(f"data: {len(items)} samples ({source}), {len({d['text'] for d in items})} distinct answers, "
           f"image {items[0]['image'].shape}, {time.perf_counter() - t0:.0f} s")
