@@ -18,22 +18,28 @@ trained on), 1 torch thread on a 2-core machine, every run seeded:
     run                            i2t R@1 (chance)     R@5 (chance)   R@10 (chance)  within cat. (chance)  t2i   QA loss  min
     this script (4 epochs, 732 st.)  .012 -> .098 (.017)  .234 (.079)    .359 (.147)    .293 (.082)         .051   2.01   6.8-8
       seed=1 (other split/order)     .004 -> .051 (.015)  .160 (.072)    .242 (.136)    .238 (.075)         .039   1.66    8
+      seed=2                         .000 -> .094 (.019)  .250 (.091)    .316 (.169)    .246 (.096)         .055   2.02    7
     epochs=6                         .012 -> .094 (.017)  .293 (.079)    .418 (.147)    .328 (.082)         .066   1.61   10.1
       epochs=6 seed=1                .004 -> .059 (.015)  .207 (.072)    .270 (.136)    .227 (.075)         .023   1.33    9.7
     loss.qa_every=2 (4 epochs)       .012 -> .086 (.017)       -              -         .309 (.082)         .082   1.15   10.6
     loss.qa_every=2 epochs=2         .012 -> .070 (.017)       -              -         .207 (.082)         .102   1.83    5
+    2x the data (20,000 scenes, 24,000 samples, 14,907 views; 2 runs beside each other, times inflated):
+      epochs=2 (740 steps)           .012 -> .090 (.018)  .184 (.084)    .301 (.157)    .230 (.090)         .039   1.70    9.0
+      epochs=4 (1480 steps)          .012 -> .109 (.018)  .258 (.084)    .371 (.157)    .320 (.090)         .062   1.22   17.4
 
 (A from-scratch run of this script as committed, data built by it, gave the first row exactly: 13.5 min in
 all, 6.5 of them building the data. R@5/R@10 were added after the qa_every=2 rows ran. ``seed`` changes the held-out draw, the heads, LoRA
 and the data order; the tiny tower's own ``seed`` stays that of ``backbone.config.tiny``.)
 
 What this shows. Retrieval of the exact answer text rises from below chance to 3.4-5.8x chance at
-Recall@1 (.051-.098 against .015-.017), 2.2-3.7x at Recall@5 and 3.0-4.0x within the sample's own
-category; the QA loss falls 7.1 -> 1.3-2.0 nats. The previous default (3,000 samples, 1,667 views; the
+Recall@1 over three seeds (.051-.098 against .015-.019; 4.7 to 10 binomial standard deviations of a
+random ranking above chance), 2.2-3.7x at Recall@5 and 2.6-4.0x within the sample's own category; the QA
+loss falls 7.1 -> 1.3-2.0 nats. Twice the data at the same number of steps gives the same; twice the data
+and steps, 6.1x (.109). The previous default (3,000 samples, 1,667 views; the
 table below) gave 2-4x at Recall@1 and 2.3-3.1x within category: 4.5x the camera views did more than any
 change to the recipe tried before. Two ceilings put these numbers in proportion. (1) The image cannot
 know which of its questions was asked, so an oracle image embedding that knows every answer of its view
-scores at most ~.45 overall on this split, 1.0 within category. (2) Answers state numbers to 0.1 m or
+scores at most ~.45 overall (measured on the earlier 3,000-sample split), 1.0 within category. (2) Answers state numbers to 0.1 m or
 1 degree (750-1,755 distinct texts), and examples/retrieval_decomposition.py shows the image side is
 what limits: with a perfect image side (the record's ``truth``) the tiny random text path alone retrieves
 .65 within category, while with a perfect text side heads on pixels or on the frozen tower reach only
