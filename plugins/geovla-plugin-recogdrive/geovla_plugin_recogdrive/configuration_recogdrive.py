@@ -25,7 +25,7 @@ class ReCogDriveConfig:
     d_model: int = 64
     num_layers: int = 4  # DiT blocks, alternating self-attention (even) and cross-attention (odd)
     num_heads: int = 4
-    ffn_dim: int = 0  # SwiGLU hidden size; 0 = 8/3 * d_model rounded to a multiple of 8
+    ffn_dim: int = 0  # SwiGLU hidden size; 0 = d_model (ReCogDrive's SwiGLUFFN default)
     train_timesteps: int = 100
     inference_steps: int = 5
     noise_repeats: int = 1  # (timestep, noise) draws per sample and training step, sharing its context
@@ -38,6 +38,14 @@ class ReCogDriveConfig:
     history_scale: float = 10.0
     state_scale: float = 10.0
     rope_base: float = 10000.0
+    # the constant-velocity pose concatenated to every noisy action token (geovla's addition: in neither
+    # ReCogDrive nor DiffusionDrive; off in the original preset)
+    cv_anchor: bool = True
+    # inference sampler: "deterministic" (eta 0 from the seeded x_T above) or "stochastic" (ReCogDrive's
+    # evaluation sampler: a fresh x_T each call, eta 1, noise clipped to +-eval_noise_clip, std >= eval_std_floor)
+    sampler: str = "deterministic"
+    eval_noise_clip: float = 1.0
+    eval_std_floor: float = 1e-4
 
     def __post_init__(self) -> None:
         self.target_ranges = tuple((float(lo), float(hi)) for lo, hi in self.target_ranges)  # type: ignore[assignment]
@@ -63,13 +71,18 @@ class ReCogDriveConfig:
         if not 0.0 <= float(self.initial_noise_scale) <= 1.0:
             raise ConfigError(f"recogdrive config field 'initial_noise_scale' must be in [0, 1], "
                               f"got {self.initial_noise_scale!r}")
-        for name in ("interval_s", "history_scale", "state_scale", "rope_base"):
+        if self.sampler not in ("deterministic", "stochastic"):
+            raise ConfigError(f"recogdrive config field 'sampler' must be 'deterministic' or 'stochastic', "
+                              f"got {self.sampler!r}")
+        if not isinstance(self.cv_anchor, bool):
+            raise ConfigError(f"recogdrive config field 'cv_anchor' must be true or false, got {self.cv_anchor!r}")
+        for name in ("interval_s", "history_scale", "state_scale", "rope_base", "eval_noise_clip", "eval_std_floor"):
             if not float(getattr(self, name)) > 0:
                 raise ConfigError(f"recogdrive config field '{name}' must be positive, got {getattr(self, name)!r}")
 
     @property
     def swiglu_dim(self) -> int:
-        return self.ffn_dim or max(8, round(self.d_model * 8 / 3 / 8) * 8)
+        return self.ffn_dim or self.d_model
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -89,6 +102,17 @@ class ReCogDriveConfig:
             raise ConfigError(f"{where}: {exc}") from None
 
     @classmethod
-    def original(cls, **overrides: Any) -> ReCogDriveConfig:
-        """The published small planner: D 384 (8 heads x 48), 16 DiT blocks, 100/5 DDIM steps."""
-        return cls(**{**dict(d_model=384, num_layers=16, num_heads=8), **overrides})
+    def original(cls, size: str = "small", **overrides: Any) -> ReCogDriveConfig:
+        """ReCogDrive's planner (``make_recogdrive_config``): ``small`` D 384 = 8 heads x 48, ``large`` D 1536 =
+        32 heads x 48; 16 DiT blocks, 100/5 DDIM steps, its stochastic sampler, no constant-velocity tokens."""
+        sizes = {"small": dict(d_model=384, num_heads=8), "large": dict(d_model=1536, num_heads=32)}
+        if size not in sizes:
+            raise ConfigError(f"recogdrive original preset size must be 'small' or 'large', got {size!r}")
+        base = dict(**sizes[size], num_layers=16, cv_anchor=False, sampler="stochastic")
+        return cls(**{**base, **overrides})
+
+
+#: ReCogDrive's optimiser for planner training (AdamW 1e-4, wd 1e-4, betas 0.9/0.95, warmup then cosine to
+#: 1e-6, gradient clip 1.0), as a stage-2 ``optim`` section: ``{"optim": ORIGINAL_OPTIM}``
+ORIGINAL_OPTIM: dict[str, Any] = {"lr": 1e-4, "weight_decay": 1e-4, "betas": [0.9, 0.95], "warmup_steps": 100,
+                                  "min_lr_ratio": 1e-2, "grad_clip": 1.0}

@@ -1,13 +1,15 @@
 """The ReCogDrive-style diffusion action decoder (a DiT over 8 action tokens, DDIM sampling).
 
     F (B, K, d_h) --Linear--> C (B, K, D)                      the cross-attention context
-    mean-pool(C) | MLP(history 4x3) | Linear(noisy action_i)  --Linear(3D -> D)-->  token_i, i = 1..8
+    mean-pool(C) | MLP(history 4x3) | Linear(noisy action_i [, CV pose_i])  --Linear(3D -> D)-->  token_i, i = 1..8
     timestep embedding + MLP(ego status: command one-hot, velocity, acceleration) = c  (drives adaLN-Zero)
     DiT blocks: even ones self-attention over the 8 tokens (RoPE), odd ones cross-attention to C;
-    each: RMSNorm -> adaLN modulation -> attention -> gated residual; RMSNorm -> modulation -> SwiGLU -> gated
+    each: RMSNorm -> adaLN modulation -> attention (QK RMSNorm, RoPE) -> gated residual;
+          RMSNorm -> modulation -> SwiGLU (hidden = D, biased) -> gated residual
     final adaLN RMSNorm -> MLP -> epsilon (B, 8, 3)
 
-Trained with MSE on the noise; sampled with deterministic DDIM from a seeded initial noise.
+Trained with MSE on the noise; sampled with DDIM (deterministic from a seeded x_T, or ReCogDrive's
+stochastic evaluation sampler), steps as ReCogDrive's ``p_mean_variance`` (see the scheduler).
 """
 
 from __future__ import annotations
@@ -30,16 +32,19 @@ def _modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torc
 
 
 class SwiGLU(nn.Module):
+    """ReCogDrive's ``SwiGLUFFN``: one fused ``Linear(d, 2 h)`` (with bias), ``silu(a) * b``, ``Linear(h, d)``."""
+
     def __init__(self, d: int, hidden: int) -> None:
         super().__init__()
-        self.w1, self.w3, self.w2 = nn.Linear(d, hidden, bias=False), nn.Linear(d, hidden, bias=False), nn.Linear(hidden, d, bias=False)
+        self.w12, self.w3 = nn.Linear(d, 2 * hidden), nn.Linear(hidden, d)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.w2(F.silu(self.w1(x)) * self.w3(x))
+        a, b = self.w12(x).chunk(2, -1)
+        return self.w3(F.silu(a) * b)
 
 
 def rope(x: torch.Tensor, base: float) -> torch.Tensor:
-    """Rotary position embedding over the sequence axis of ``(B, heads, L, head_dim)``."""
+    """Rotary position embedding over the sequence axis of ``(B, heads, L, head_dim)`` (rotate-half form)."""
     half = x.shape[-1] // 2
     freq = base ** (-torch.arange(half, device=x.device, dtype=torch.float32) / half)
     angle = torch.arange(x.shape[-2], device=x.device, dtype=torch.float32)[:, None] * freq[None]
@@ -49,15 +54,22 @@ def rope(x: torch.Tensor, base: float) -> torch.Tensor:
 
 
 class DiTBlock(nn.Module):
+    """One LightningDiT block of ReCogDrive: RMSNorm -> adaLN -> attention -> gate; RMSNorm -> adaLN -> SwiGLU -> gate.
+
+    Attention as in its ``blocks/attention.py``: biased q/k/v/out projections, a per-head RMSNorm on q and k
+    (QK norm), then RoPE over the 8 action positions on the queries always and on the keys in self-attention
+    only (cross-attention keys are backbone tokens, which carry no action position).
+    """
+
     def __init__(self, d: int, heads: int, ffn: int, cross: bool, rope_base: float) -> None:
         super().__init__()
         self.cross, self.heads, self.rope_base = cross, heads, rope_base
-        self.norm1 = nn.RMSNorm(d, elementwise_affine=False)
-        self.norm2 = nn.RMSNorm(d, elementwise_affine=False)
-        self.q = nn.Linear(d, d)
-        self.kv = nn.Linear(d, 2 * d)
+        head_dim = d // heads
+        self.norm1 = nn.RMSNorm(d, eps=1e-6)
+        self.norm2 = nn.RMSNorm(d, eps=1e-6)
+        self.q, self.k, self.v = nn.Linear(d, d), nn.Linear(d, d), nn.Linear(d, d)
+        self.q_norm, self.k_norm = nn.RMSNorm(head_dim, eps=1e-6), nn.RMSNorm(head_dim, eps=1e-6)
         self.out = nn.Linear(d, d)
-        self.ctx_norm = nn.RMSNorm(d) if cross else nn.Identity()
         self.ffn = SwiGLU(d, ffn)
         self.ada = nn.Linear(d, 6 * d)
         nn.init.zeros_(self.ada.weight)  # adaLN-Zero: every block starts as the identity
@@ -67,6 +79,9 @@ class DiTBlock(nn.Module):
         b, n, d = x.shape
         return x.view(b, n, self.heads, d // self.heads).transpose(1, 2)
 
+    def _kv(self, src: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.k_norm(self._split(self.k(src))), self._split(self.v(src))
+
     def context_kv(self, ctx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor] | None:
         """Keys and values of the backbone context for a cross-attention block (None for self-attention).
 
@@ -74,23 +89,20 @@ class DiTBlock(nn.Module):
         every DDIM step of a sampling call (the context has ~300 tokens against 8 action tokens: this is
         most of the decoder's cost).
         """
-        if not self.cross:
-            return None
-        k, v = (self._split(t) for t in self.kv(self.ctx_norm(ctx)).chunk(2, -1))
-        return k, v
+        return self._kv(ctx) if self.cross else None
 
     def forward(self, x: torch.Tensor, c: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor] | None,
                 ctx_mask: torch.Tensor) -> torch.Tensor:
         shift1, scale1, gate1, shift2, scale2, gate2 = self.ada(F.silu(c)).chunk(6, -1)
         h = _modulate(self.norm1(x), shift1, scale1)
-        q = self._split(self.q(h))
+        q = rope(self.q_norm(self._split(self.q(h))), self.rope_base)
         if self.cross:
             assert kv is not None
             k, v = kv
             mask = ctx_mask[:, None, None, :]  # (B, 1, 1, K) True where attended
         else:
-            k, v = (self._split(t) for t in self.kv(h).chunk(2, -1))
-            q, k, mask = rope(q, self.rope_base), rope(k, self.rope_base), None
+            k, v = self._kv(h)
+            k, mask = rope(k, self.rope_base), None
         a = F.scaled_dot_product_attention(q, k, v, attn_mask=mask)
         x = x + gate1[:, None] * self.out(a.transpose(1, 2).flatten(2))
         return x + gate2[:, None] * self.ffn(_modulate(self.norm2(x), shift2, scale2))
@@ -105,7 +117,11 @@ def timestep_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
 
 
 class ReCogDriveDecoder(nn.Module):
-    """``ActionDecoder``: DDIM diffusion over min-max normalised poses. ``feature_dim`` is the backbone's d_h."""
+    """``ActionDecoder``: DDIM diffusion over min-max normalised poses. ``feature_dim`` is the backbone's d_h.
+
+    Besides the contract (``loss``, ``predict``) it exposes its stochastic denoising chain for RL
+    (:meth:`rl_sample`, :meth:`rl_log_prob`, :meth:`rl_step_weights`; see ``geovla_core.recipe.rl``).
+    """
 
     def __init__(self, config: ReCogDriveConfig, feature_dim: int) -> None:
         super().__init__()
@@ -115,14 +131,11 @@ class ReCogDriveDecoder(nn.Module):
         d = config.d_model
         self.feature_encoder = nn.Linear(self.feature_dim, d)
         self.history_mlp = nn.Sequential(nn.Linear(config.history_len * 3, d), nn.SiLU(), nn.Linear(d, d))
-        # each action token sees its noisy pose and the constant-velocity pose at its time (both normalised
-        # like the targets): the current speed is what fixes most of a short plan, and handing it to the
-        # tokens in target coordinates, not only through adaLN, is what lets a small DiT trained on ~1k
-        # scenes denoise to centimetres rather than metres (metre-level errors read as jerk at 0.5 s spacing)
-        self.action_embed = nn.Linear(6, d)
-        # learned pose-index embedding (as in the GR00T-style action head ReCogDrive builds on): RoPE in the
-        # self-attention blocks is relative only, so without it a token cannot tell which future pose it is
-        # denoising when x_t is mostly noise, and the 8 poses' noise predictions blur into each other
+        # cv_anchor (geovla's addition, off in the original preset): each action token also sees the
+        # constant-velocity pose at its time, normalised like the targets; on ~1k training scenes this lets a
+        # small DiT denoise to centimetres rather than metres
+        self.action_embed = nn.Linear(6 if config.cv_anchor else 3, d)
+        # learned pose-index embedding (ReCogDrive's position_embedding, std 0.02)
         self.pose_embed = nn.Parameter(torch.zeros(config.num_poses, d))
         nn.init.normal_(self.pose_embed, std=0.02)
         self.fuse = nn.Linear(3 * d, d)
@@ -132,7 +145,7 @@ class ReCogDriveDecoder(nn.Module):
             DiTBlock(d, config.num_heads, config.swiglu_dim, cross=i % 2 == 1, rope_base=config.rope_base)
             for i in range(config.num_layers)
         )
-        self.final_norm = nn.RMSNorm(d, elementwise_affine=False)
+        self.final_norm = nn.RMSNorm(d, eps=1e-6)
         self.final_ada = nn.Linear(d, 2 * d)
         nn.init.zeros_(self.final_ada.weight)
         nn.init.zeros_(self.final_ada.bias)
@@ -157,7 +170,10 @@ class ReCogDriveDecoder(nn.Module):
         pooled = (ctx * m).sum(1) / m.sum(1).clamp_min(1.0)
         hist = self.history_mlp(history.flatten(1).to(dtype) / self.config.history_scale)
         status = self.status_mlp(ego_status(ego_state.to(dtype), command, self.config.state_scale))
-        anchor = self.normalizer.normalize(constant_velocity(ego_state.to(dtype), self.num_poses, self.interval_s))
+        if self.config.cv_anchor:
+            anchor = self.normalizer.normalize(constant_velocity(ego_state.to(dtype), self.num_poses, self.interval_s))
+        else:
+            anchor = ctx.new_zeros((ctx.shape[0], self.num_poses, 0))
         return ctx, mask, pooled, hist, status, anchor
 
     def context_kv(self, ctx: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor] | None]:
@@ -176,38 +192,106 @@ class ReCogDriveDecoder(nn.Module):
         shift, scale = self.final_ada(F.silu(c)).chunk(2, -1)
         return self.head(_modulate(self.final_norm(tokens), shift, scale))
 
+    def _conditioning(self, features, history, ego_state, command, repeats: int = 1) -> tuple:
+        """``(kv, mask, pooled, hist, status, anchor)`` with every row repeated ``repeats`` times."""
+        ctx, mask, pooled, hist, status, anchor = self._context(features, history, ego_state, command)
+        kv = self.context_kv(ctx)
+        if repeats > 1:
+            kv = [None if p is None else tuple(t.repeat_interleave(repeats, 0) for t in p) for p in kv]
+            mask, pooled, hist, status, anchor = (t.repeat_interleave(repeats, 0) for t in (mask, pooled, hist, status, anchor))
+        return kv, mask, pooled, hist, status, anchor
+
     # --------------------------------------------------------------- the contract
     def loss(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
              command: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         """Epsilon-MSE at uniformly sampled timesteps (draws from torch's global RNG: seed it).
 
         Each sample gets ``noise_repeats`` independent (timestep, noise) draws that share its context, so a
-        step on a small dataset sees more of the noise-level range for little extra cost.
+        step on a small dataset sees more of the noise-level range for little extra cost. Targets are
+        normalised, not clamped (as ReCogDrive's ``norm_odo``).
         """
         self._check(features, history)
-        ctx, mask, pooled, hist, status, anchor = self._context(features, history, ego_state, command)
         r = self.config.noise_repeats
-        kv = [None if p is None else tuple(t.repeat_interleave(r, 0) for t in p) for p in self.context_kv(ctx)]
-        mask, pooled, hist, status, anchor = (t.repeat_interleave(r, 0) for t in (mask, pooled, hist, status, anchor))
-        x0 = self.normalizer.normalize(target.to(ctx.dtype)).repeat_interleave(r, 0)
+        cond = self._conditioning(features, history, ego_state, command, r)
+        x0 = self.normalizer.normalize(target.to(cond[2].dtype)).repeat_interleave(r, 0)
         noise = torch.randn_like(x0)
         t = torch.randint(0, self.config.train_timesteps, (x0.shape[0],), device=x0.device)
-        eps = self.denoise(self.scheduler.add_noise(x0, noise, t), t, kv, mask, pooled, hist, status, anchor)
+        eps = self.denoise(self.scheduler.add_noise(x0, noise, t), t, *cond)
         return F.mse_loss(eps, noise)
+
+    def _eps(self, x: torch.Tensor, t: int, cond: tuple) -> torch.Tensor:
+        tt = torch.full((x.shape[0],), t, device=x.device, dtype=torch.long)
+        return self.denoise(x, tt, *cond).float()
 
     @torch.no_grad()
     def predict(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
                 command: torch.Tensor) -> torch.Tensor:
-        """Deterministic DDIM sampling: the same seeded initial noise (times ``initial_noise_scale``) for every
-        call and sample."""
+        """DDIM sampling with the configured ``sampler``; the output is clipped to the target ranges.
+
+        ``deterministic``: eta 0 from the seeded ``x_T`` (times ``initial_noise_scale``), the same for every
+        call and sample. ``stochastic`` (ReCogDrive's evaluation sampler): a fresh ``x_T`` per call from
+        torch's global RNG (seed it for a reproducible run), eta 1, step noise clipped to
+        ``+-eval_noise_clip``, std at least ``eval_std_floor``. A sample whose chain diverged (non-finite) is
+        returned as all-NaN poses: an invalid plan for the scorer, never a made-up one.
+        """
         self._check(features, history)
-        ctx, mask, pooled, hist, status, anchor = self._context(features, history, ego_state, command)
-        gen = torch.Generator().manual_seed(self.config.sample_seed)
-        noise = torch.randn((1, self.num_poses, 3), generator=gen) * float(self.config.initial_noise_scale)
-        x = noise.to(device=ctx.device, dtype=ctx.dtype).expand(history.shape[0], -1, -1).contiguous()
-        kv = self.context_kv(ctx)
+        cfg = self.config
+        cond = self._conditioning(features, history, ego_state, command)
+        b, device = history.shape[0], history.device
+        if cfg.sampler == "stochastic":
+            x = torch.randn((b, self.num_poses, 3)).to(device)
+        else:
+            gen = torch.Generator().manual_seed(cfg.sample_seed)
+            noise = torch.randn((1, self.num_poses, 3), generator=gen) * float(cfg.initial_noise_scale)
+            x = noise.to(device).expand(b, -1, -1).contiguous()
         for t in self.scheduler.timesteps.tolist():
-            tt = torch.full((x.shape[0],), t, device=x.device, dtype=torch.long)
-            x = self.scheduler.step(self.denoise(x, tt, kv, mask, pooled, hist, status, anchor), t, x)
+            eps = self._eps(x, t, cond)
+            if cfg.sampler == "stochastic":
+                x = self.scheduler.sample(eps, t, x, eta=1.0, std_floor=cfg.eval_std_floor, noise_clip=cfg.eval_noise_clip)
+            else:
+                x = self.scheduler.step(eps, t, x)
         out = self.normalizer.denormalize(x).float()
-        return torch.nan_to_num(out, nan=0.0)  # finite even if weights diverged (clamped range, NaN -> 0)
+        bad = ~torch.isfinite(out).flatten(1).all(1)
+        return out.masked_fill(bad[:, None, None], float("nan"))
+
+    # --------------------------------------------------------------- RL (DiffGRPO)
+    @torch.no_grad()
+    def rl_sample(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
+                  command: torch.Tensor, group: int, std_floor: float = 0.04,
+                  noise_clip: float = 5.0) -> tuple[torch.Tensor, torch.Tensor]:
+        """``group`` stochastic chains per sample (eta 1, std >= ``std_floor``, noise clipped to
+        ``+-noise_clip``, the last state clipped to [-1, 1]), rows of a sample adjacent.
+
+        Returns ``(poses (B G, n, 3), chains (B G, K + 1, n, 3))`` with the chains in normalised space.
+        """
+        self._check(features, history)
+        cond = self._conditioning(features, history, ego_state, command, group)
+        x = torch.randn((history.shape[0] * group, self.num_poses, 3)).to(history.device)
+        chain = [x]
+        steps = self.scheduler.timesteps.tolist()
+        for i, t in enumerate(steps):
+            x = self.scheduler.sample(self._eps(x, t, cond), t, x, eta=1.0, std_floor=std_floor, noise_clip=noise_clip)
+            if i == len(steps) - 1:
+                x = x.clamp(-1.0, 1.0)
+            chain.append(x)
+        return self.normalizer.denormalize(x).float(), torch.stack(chain, 1)
+
+    def rl_log_prob(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
+                    command: torch.Tensor, chains: torch.Tensor, std_floor: float = 0.1) -> torch.Tensor:
+        """``(N, K)`` per-step log-probabilities of ``chains`` (``(N, K + 1, n, 3)``, ``N`` a multiple of B)
+        under this policy: Gaussian with the step's mean and std (at least ``std_floor``), averaged over
+        poses and dimensions and clamped to [-5, 2] (ReCogDrive's ``get_logprobs`` / ``flat_step_logprob``)."""
+        group = chains.shape[0] // history.shape[0]
+        cond = self._conditioning(features, history, ego_state, command, group)
+        out = []
+        for i, t in enumerate(self.scheduler.timesteps.tolist()):
+            x_t, x_next = chains[:, i], chains[:, i + 1]
+            mean, std, _ = self.scheduler.mean_std(self._eps(x_t, t, cond), t, x_t, eta=1.0)
+            std = max(std, std_floor)
+            logp = -((x_next - mean) ** 2) / (2 * std ** 2) - math.log(std) - 0.5 * math.log(2 * math.pi)
+            out.append(logp.mean((1, 2)))
+        return torch.stack(out, 1).clamp(-5.0, 2.0)
+
+    def rl_step_weights(self, steps: int, gamma: float = 0.6) -> torch.Tensor:
+        """DiffGRPO's per-step advantage weights ``gamma^(K - k - 1)`` (the last denoising step weighs 1)."""
+        return gamma ** (steps - torch.arange(steps, dtype=torch.float32) - 1)

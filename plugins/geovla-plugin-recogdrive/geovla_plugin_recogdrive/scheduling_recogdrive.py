@@ -1,8 +1,13 @@
 """DDIM with the cosine ("squaredcos_cap_v2") beta schedule, epsilon prediction (as in ReCogDrive).
 
 Training: ``x_t = sqrt(abar_t) x_0 + sqrt(1 - abar_t) eps`` with ``t`` uniform in ``[0, T)``.
-Inference: ``inference_steps`` deterministic DDIM steps (eta = 0) at leading-spaced timesteps
-(``T=100, 5 steps -> 80, 60, 40, 20, 0``), the predicted ``x_0`` clipped to ``[-1, 1]``.
+Inference: ``inference_steps`` DDIM steps at leading-spaced timesteps (``T=100, 5 steps -> 80, 60, 40, 20, 0``).
+
+One step is ReCogDrive's ``p_mean_variance``: the predicted ``x_0`` is clipped to ``[-1, 1]``, epsilon is
+*re-derived from the clipped x_0* (``eps' = (x_t - sqrt(abar_t) x_0) / sqrt(1 - abar_t)``), and the mean is
+``sqrt(abar_prev) x_0 + sqrt(1 - abar_prev - sigma^2) eps'`` with
+``sigma = eta sqrt((1 - abar_prev) / (1 - abar_t) (1 - abar_t / abar_prev))``. ``eta = 0`` is deterministic
+DDIM; ReCogDrive's stochastic evaluation and its RL chains use ``eta = 1`` (see :meth:`DDIMScheduler.sample`).
 """
 
 from __future__ import annotations
@@ -33,10 +38,29 @@ class DDIMScheduler:
         abar = self.alphas_cumprod.to(x0.device)[t].to(x0.dtype).view(-1, *([1] * (x0.dim() - 1)))
         return abar.sqrt() * x0 + (1 - abar).sqrt() * noise
 
-    def step(self, eps: torch.Tensor, t: int, x_t: torch.Tensor) -> torch.Tensor:
-        """One deterministic DDIM update from timestep ``t`` to ``t - ratio`` (abar = 1 past the end)."""
-        abar_t = float(self.alphas_cumprod[t])
+    def _abars(self, t: int) -> tuple[float, float]:
         prev = t - self.ratio
-        abar_prev = float(self.alphas_cumprod[prev]) if prev >= 0 else 1.0
-        x0 = ((x_t - math.sqrt(1 - abar_t) * eps) / math.sqrt(abar_t)).clamp(-1.0, 1.0)
-        return math.sqrt(abar_prev) * x0 + math.sqrt(1 - abar_prev) * eps
+        return float(self.alphas_cumprod[t]), float(self.alphas_cumprod[prev]) if prev >= 0 else 1.0
+
+    def mean_std(self, eps: torch.Tensor, t: int, x_t: torch.Tensor, eta: float = 0.0,
+                 clip: float = 1.0) -> tuple[torch.Tensor, float, torch.Tensor]:
+        """``(mean, std, x0)`` of ``p(x_{t - ratio} | x_t)`` (ReCogDrive's ``p_mean_variance`` for DDIM)."""
+        abar_t, abar_prev = self._abars(t)
+        x0 = ((x_t - math.sqrt(1 - abar_t) * eps) / math.sqrt(abar_t)).clamp(-clip, clip)
+        eps = (x_t - math.sqrt(abar_t) * x0) / math.sqrt(1 - abar_t)  # re-derived from the clipped x0
+        sigma = max(eta * math.sqrt(max((1 - abar_prev) / (1 - abar_t) * (1 - abar_t / abar_prev), 0.0)), 1e-10)
+        mean = math.sqrt(abar_prev) * x0 + math.sqrt(max(1 - abar_prev - sigma ** 2, 0.0)) * eps
+        return mean, sigma, x0
+
+    def step(self, eps: torch.Tensor, t: int, x_t: torch.Tensor) -> torch.Tensor:
+        """One deterministic DDIM update (eta = 0) from timestep ``t`` to ``t - ratio`` (abar = 1 past the end)."""
+        return self.mean_std(eps, t, x_t)[0]
+
+    def sample(self, eps: torch.Tensor, t: int, x_t: torch.Tensor, eta: float, std_floor: float,
+               noise_clip: float | None, generator: torch.Generator | None = None) -> torch.Tensor:
+        """One stochastic step: ``mean + max(std, std_floor) * clip(z, +-noise_clip)`` with a fresh ``z``."""
+        mean, std, _ = self.mean_std(eps, t, x_t, eta)
+        z = torch.randn(x_t.shape, generator=generator, dtype=x_t.dtype).to(x_t.device)
+        if noise_clip is not None:
+            z = z.clamp(-noise_clip, noise_clip)
+        return mean + max(std, std_floor) * z

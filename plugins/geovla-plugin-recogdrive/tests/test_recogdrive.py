@@ -48,12 +48,14 @@ def test_ddim_with_the_true_noise_recovers_the_clean_sample():
     torch.testing.assert_close(x, x0, atol=1e-5, rtol=0)
 
 
-def test_normalizer_uses_the_original_ranges_and_clamps():
+def test_normalizer_uses_the_original_ranges_and_clamps_only_outputs():
     norm = TrajectoryNormalizer(ReCogDriveConfig())
     poses = torch.tensor([[[-1.57, -19.68, -1.67], [65.17, 22.32, 1.86], [200.0, -50.0, 0.0]]])
     n = norm.normalize(poses)
     torch.testing.assert_close(n[0, :2], torch.tensor([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]]))
-    assert n[0, 2, 0] == 1.0 and n[0, 2, 1] == -1.0
+    assert n[0, 2, 0] > 1.0 and n[0, 2, 1] < -1.0  # training targets are not clamped (norm_odo)
+    out = norm.denormalize(n)  # sampled outputs are clipped to the ranges
+    assert out[0, 2, 0] == pytest.approx(65.17) and out[0, 2, 1] == pytest.approx(-19.68)
     inside = torch.tensor([[[10.0, 2.0, 0.3]]])
     torch.testing.assert_close(norm.denormalize(norm.normalize(inside)), inside)
 
@@ -69,6 +71,10 @@ def test_config_errors(backbone):
     with pytest.raises(ConfigError, match="inference_steps"):
         build_planner({"backbone": backbone, "inference_steps": 200})
     assert ReCogDriveConfig.original().d_model == 384 and ReCogDriveConfig.original().num_layers == 16
+    with pytest.raises(ConfigError, match="sampler"):
+        build_planner({"backbone": backbone, "sampler": "ddpm"})
+    with pytest.raises(ConfigError, match="size"):
+        ReCogDriveConfig.original(size="huge")
 
 
 def test_blocks_alternate_and_start_as_identity(backbone, dataset):
@@ -120,16 +126,16 @@ def test_loss_falls_and_sampling_approaches_the_expert(backbone, dataset):
     assert err < 0.5 * err0, (err0, err)
 
 
-def test_inference_is_deterministic_and_finite(backbone, dataset):
+def test_inference_is_deterministic_and_a_diverged_chain_is_an_invalid_plan(backbone, dataset):
     planner = build_planner({"backbone": backbone, **TINY})
     a, b = planner.plan(dataset[0][0]), planner.plan(dataset[0][0])
     np.testing.assert_array_equal(a.poses, b.poses)
     assert a.poses.shape == (8, 3) and np.isfinite(a.poses).all()
-    with torch.no_grad():
-        for p in planner.decoder.parameters():
-            p.fill_(1e30)  # diverged weights still give a finite, in-range trajectory
-    bad = planner.decoder.predict(*batch(planner, dataset[:3])[:4])
-    assert torch.isfinite(bad).all() and bad.shape == (3, 8, 3)
+    inputs = batch(planner, dataset[:3])[:4]
+    feats = inputs[0]
+    feats.hidden_states[1] = float("inf")  # one sample's features diverged: only its plan is invalid
+    out = planner.decoder.predict(*inputs)
+    assert out.shape == (3, 8, 3) and torch.isnan(out[1]).all() and torch.isfinite(out[[0, 2]]).all()
 
 
 def test_save_load_round_trip_gives_identical_outputs(backbone, dataset, backbone_family, tmp_path):
