@@ -4,12 +4,20 @@ Scores predictions (JSON/JSONL keyed by scene token, see ``docs/predictions-form
 (a ``navsim-ref-scene/1`` JSONL file, or a scene dataset directory) and prints the paper's table: NC, DAC,
 TTC, C, EP in percent (two decimals) and PDMS (one decimal), with every invalid scene and its reason.
 ``--human`` scores the scenes' logged expert trajectories instead of a predictions file.
+
+A scene without a prediction, or whose prediction cannot be scored, is invalid. By default any invalid
+scene makes the command exit with status 3 after printing the table (the PDMS over the valid scenes,
+NAVSIM's own report, beside the PDMS over all scenes with the invalid ones scored 0), so a partial
+predictions file can never pass for a better score; ``--allow-invalid`` accepts invalid scenes (exit 0).
+``--json`` prints ``null`` for a mean that is undefined (no valid scene).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import sys
+
+INVALID_EXIT = 3  # distinct from 1 (a user error): the scores were computed, but not for every scene
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,7 +30,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--csv", help="write per-scene results to this CSV file")
     p.add_argument("--workers", type=int, default=1, help="processes for scoring (default 1)")
     p.add_argument("--cache-dir", help="on-disk cache of the agent-independent work, one per dataset")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table "
+                   "(undefined means are null)")
+    p.add_argument("--allow-invalid", action="store_true",
+                   help="exit 0 even when scenes are missing or invalid (the default exits with status 3)")
     p.set_defaults(func=run)
 
 
@@ -38,11 +49,20 @@ def run(args: argparse.Namespace) -> int:
     predictions = human_predictions(scenes) if args.human else load_predictions(args.predictions)
     scorer = factory(workers=args.workers, cache_dir=args.cache_dir, progress=len(scenes) > 50)
     result = scorer.score(scenes, predictions)
+    from ..jsonout import dumps
+
+    summary = result.summary()
     if args.json:
-        print(json.dumps(result.summary(), indent=2, default=str))
+        print(dumps(summary, indent=2))
     else:
         print(result.table())
     if args.csv:
         result.to_csv(args.csv)
-        print(f"per-scene results: {args.csv}")
+        print(f"per-scene results: {args.csv}", file=sys.stderr if args.json else sys.stdout)
+    bad = summary["n_invalid"]
+    if bad and not args.allow_invalid:
+        print(f"geovla evaluate: error: {bad} of {summary['n_scenes']} scenes are missing or invalid "
+              f"(listed above); they are left out of the valid-scene means, which a partial predictions file "
+              f"would otherwise improve. Pass --allow-invalid to accept them.", file=sys.stderr)
+        return INVALID_EXIT
     return 0

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,7 @@ def as_trajectory(value: Any, where: str = "prediction") -> Trajectory:
         if isinstance(value, Trajectory):
             traj = value
         elif isinstance(value, Mapping):
+            _check_numbers(value.get("poses"), where)
             traj = Trajectory.from_dict(value, where=where)
         else:
             traj = Trajectory(poses=np.asarray(value, dtype=np.float64))
@@ -53,6 +55,35 @@ def as_trajectory(value: Any, where: str = "prediction") -> Trajectory:
             f"{where}: horizon {traj.horizon_s:g} s ({traj.num_poses} poses x {traj.interval_s:g} s) is shorter "
             f"than the {HORIZON_S:g} s NAVSIM scores")
     return traj
+
+
+def _check_numbers(poses: Any, where: str) -> None:
+    """Poses read from JSON must be numbers: a string ("1.0") or a boolean is an error, not a coordinate."""
+    if not isinstance(poses, (list, tuple)):
+        return  # arrays and other shapes are checked by Trajectory
+    for i, row in enumerate(poses):
+        for j, v in enumerate(row if isinstance(row, (list, tuple)) else [row]):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise PredictionError(f"{where}: poses[{i}][{j}] is {type(v).__name__} {v!r}, expected a number")
+
+
+def _duplicate_line(text: str, token: str) -> int | None:
+    """Line of the second ``"token":`` key in ``text`` (for the duplicate-token error)."""
+    hits = [m.start() for m in re.finditer(re.escape(json.dumps(token)) + r"\s*:", text)]
+    return text.count("\n", 0, hits[1]) + 1 if len(hits) > 1 else None
+
+
+def _no_duplicates(path: Path, text: str):
+    def hook(pairs: list[tuple[str, Any]]) -> dict:
+        seen: dict[str, Any] = {}
+        for k, v in pairs:
+            if k in seen:
+                line = _duplicate_line(text, k)
+                what = "prediction for scene token" if isinstance(v, Mapping) and "poses" in v else "key"
+                raise PredictionError(f"{path}{f':{line}' if line else ''}: duplicate {what} {k!r}")
+            seen[k] = v
+        return seen
+    return hook
 
 
 def _entry(obj: Any, where: str) -> dict:
@@ -81,7 +112,7 @@ def load_predictions(path: str | Path) -> dict[str, dict]:
             out[token] = _entry(obj, f"{where} ({token})")
         return out
     try:
-        obj = json.loads(text)
+        obj = json.loads(text, object_pairs_hook=_no_duplicates(path, text))
     except json.JSONDecodeError as exc:
         raise PredictionError(f"{path}: invalid JSON at line {exc.lineno} ({exc.msg})") from None
     if isinstance(obj, Mapping) and "predictions" in obj:

@@ -56,11 +56,14 @@ class PDMSResult:
         return [s for s in self.scenes if not s.valid]
 
     def summary(self) -> dict[str, Any]:
-        """Means over the valid scenes (PDMS = mean of per-scene PDMS, not the formula on the means)."""
+        """Means over the valid scenes (PDMS = mean of per-scene PDMS, not the formula on the means), as
+        NAVSIM v1.1 reports them, and ``score_all_scenes``: PDMS over every scene with each missing or
+        invalid scene scored 0 (the number a missing scene cannot improve)."""
         valid = self.valid
         out: dict[str, Any] = {"n_scenes": len(self.scenes), "n_valid": len(valid), "n_invalid": len(self.invalid)}
         for m in METRICS:
             out[m] = sum(getattr(s, m) for s in valid) / len(valid) if valid else math.nan
+        out["score_all_scenes"] = sum(s.score for s in valid) / len(self.scenes) if self.scenes else math.nan
         out["invalid"] = [(s.token, s.reason) for s in self.invalid]
         return out
 
@@ -91,6 +94,10 @@ def format_table(summary: dict[str, Any]) -> str:
     vals = "  ".join(f"{100.0 * summary[key]:6.{1 if key == 'score' else 2}f}" for _, key in TABLE_COLUMNS)
     lines = [head, vals,
              f"scenes: {summary['n_scenes']}  valid: {summary['n_valid']}  invalid: {summary['n_invalid']}"]
+    if summary["n_invalid"] and "score_all_scenes" in summary:
+        lines.append(f"PDMS over the {summary['n_valid']} valid scenes (NAVSIM's report): {100.0 * summary['score']:.1f}; "
+                     f"over all {summary['n_scenes']} scenes with the {summary['n_invalid']} invalid ones scored 0: "
+                     f"{100.0 * summary['score_all_scenes']:.1f}")
     for token, reason in summary["invalid"]:
         lines.append(f"  invalid {token}: {reason}")
     return "\n".join(lines)

@@ -51,7 +51,8 @@ def test_evaluate_jsonl_predictions_and_missing_scene(scene_file, tmp_path, caps
              for r in recs[:3]]
     pred_file.write_text("\n".join(lines) + "\n")
     assert set(load_predictions(pred_file)) == {r["scene"]["id"] for r in recs[:3]}
-    assert main(["evaluate", "--scenes", str(path), "--predictions", str(pred_file), "--json"]) == 0
+    assert main(["evaluate", "--scenes", str(path), "--predictions", str(pred_file), "--json",
+                 "--allow-invalid"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["n_invalid"] == 1 and summary["invalid"][0][1] == "no prediction for this scene"
 
