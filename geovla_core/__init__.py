@@ -6,6 +6,7 @@ Public API (what plugins may import)::
     from geovla_core import PlanningInput, EgoState, Command, Trajectory
     from geovla_core import Backbone, BackboneOutput, PromptBuilder, ActionDecoder, Planner, VLAPlanner
     from geovla_core import hub  # a planner's on-disk format + backbone resolution (save_planner, read_planner, ...)
+    from geovla_core.io import safe_load, stand_ins, NUMPY_GLOBALS  # allow-listed reading of foreign pickles
 
 Names that need torch (the planner contract, the planner on-disk format in :mod:`geovla_core.hub`,
 the recipe) are imported on first use (PEP 562), so
