@@ -7,8 +7,12 @@ cd "$(dirname "$0")/.."
 python -m pip install --quiet --upgrade pip
 python -m pip install --quiet "${GEOVLA_TORCH_SPEC:-torch==2.13.0}"
 args=(-e ".[test]")
+# plugins whose tests need their test extra (an independent oracle): geovla-plugin-nuplan's GDAL writer (pyogrio)
+with_test_extra=" plugins/geovla-plugin-nuplan/ "
 for pkg in plugins/*/ adapters/*/; do
-  [ -f "$pkg/pyproject.toml" ] && args+=(-e "$pkg")
+  if [ -f "$pkg/pyproject.toml" ]; then
+    if [[ "$with_test_extra" == *" $pkg "* ]]; then args+=(-e "${pkg}[test]"); else args+=(-e "$pkg"); fi
+  fi
 done
 python -m pip install --quiet "${args[@]}"
 echo "installed: geovla-core and ${#args[@]} editable packages in total"

@@ -175,7 +175,7 @@ def _build(rmap: RoadMap) -> MapLayers:
         add(edge.points, edge.line_type)
     dashes = [piece for line in dashed_full for piece in dash_pieces(line)]
     walk = [lane.polygon for lane in rmap.lanes.values() if not lane.drivable]
-    walk += [a.polygon for a in rmap.areas.values() if a.area_type not in ("parking", "drivable")]
+    walk += [a.polygon for a in rmap.areas.values() if a.area_type not in ("parking", "drivable", "stop_line")]
     drivable = [rmap.drivable_area] + [a.polygon for a in rmap.areas.values() if a.area_type in ("parking", "drivable")]
     crosswalks = []
     for c in rmap.crosswalks.values():
