@@ -83,14 +83,20 @@ DRIVABLE_LAYERS = frozenset({"ROADBLOCK", "INTERSECTION", "CARPARK_AREA"})
 
 @dataclass(frozen=True)
 class ReferencePlannerConfig:
-    """PDM-Closed's proposal set as NAVSIM's metric cache configures it."""
+    """PDM-Closed as NAVSIM v1.1's ``MetricCacheProcessor`` configures it."""
 
     speed_limit_fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
-    lateral_offsets: tuple[float, ...] = (0.0, -1.0, 1.0)  # centreline first, then NAVSIM's [-1, 1]
-    fallback_target_velocity: float = 15.0  # [m/s] when the route has no speed limit
+    lateral_offsets: tuple[float, ...] = (-1.0, 1.0)  # [m] parallels of the centreline (which comes first)
+    fallback_target_velocity: float = 15.0  # [m/s] when the current lane has no speed limit
     min_gap_to_lead_agent: float = 1.0  # [m]
     headway_time: float = 1.5  # [s]
     accel_max: float = 1.5  # [m/s^2]
     decel_max: float = 3.0  # [m/s^2]
     acceleration_exponent: float = 10.0
     leading_agent_update_rate: int = 2  # leading agent re-searched every 2nd step
+    proposal_poses: int = 40  # proposals: 4 s at 0.1 s
+    trajectory_poses: int = 50  # the chosen proposal is unrolled to 5 s
+    map_radius: float = 100.0  # [m] objects farther from the ego centre are not forecast
+    observation_sample_res: int = 2  # forecast occupancy map every 2nd step
+    max_static_objects: int = 50
+    max_dynamic_objects: tuple[int, int, int] = (50, 25, 10)  # nearest vehicles, pedestrians, bicycles

@@ -1,7 +1,7 @@
 """The NAVSIM v1.1 PDM score over a set of scenes: ``PDMScorer().score(scenes, predictions)``.
 
 Per scene, as ``navsim.evaluate.pdm_score``: the reference proposal (the scene's reference trajectory, or
-the built-in PDM-Closed-like planner) and the agent's proposal are simulated and scored together;
+the built-in PDM-Closed, :mod:`.reference_planner`) and the agent's proposal are simulated and scored together;
 ``PDMS_i = NC * DAC * (5 EP + 5 TTC + 2 C) / 12`` and the benchmark PDMS is the mean of the per-scene
 scores. A scene that cannot be scored (no prediction, a malformed trajectory, an error while scoring) is
 counted invalid with its reason and left out of the means; predictions for unknown scene tokens are an error.
@@ -27,7 +27,7 @@ from .constants import ReferencePlannerConfig
 from .engine import PreparedScene, ProposalMetrics, aggregate, metrics_of_states
 from .errors import PredictionError, ScoringError
 from .predictions import as_trajectory
-from .reference_planner import unroll_proposals
+from .reference_planner import ProposalGenerator, planning_inputs, planning_scene
 from .results import PDMSResult, SceneScore
 from .scene import ScoringScene
 from .simulation import simulate
@@ -90,14 +90,15 @@ def _simulate_batch(proposals: list[np.ndarray], inits: list[np.ndarray]) -> lis
 
 
 def _plan_references(prepared: list[PreparedScene], planner: ReferencePlannerConfig) -> list[np.ndarray]:
-    """PDM-Closed-like references for scenes without one: unroll 15 proposals per scene, simulate all
-    scenes' proposals in one batch, keep each scene's best (scored against its own proposals)."""
-    unrolled = [unroll_proposals(p, planner) for p in prepared]
-    simulated = _simulate_batch(unrolled, [p.initial_state for p in prepared])
+    """PDM-Closed references for scenes without one: unroll 15 proposals per scene, simulate all scenes'
+    proposals in one batch, score each scene's against its forecast, unroll the best on to 5 s."""
+    inputs = [planning_inputs(p, planner) for p in prepared]
+    generators = [ProposalGenerator(i, planner) for i in inputs]
+    simulated = _simulate_batch([g.proposals for g in generators], [p.initial_state for p in prepared])
     out = []
-    for p, props, states in zip(prepared, unrolled, simulated):
-        best = int(np.argmax(aggregate(metrics_of_states(p, states)).score))
-        out.append(reference_proposal_states(p.scene.ego, props[best][:, :3]))
+    for p, i, g, states in zip(prepared, inputs, generators, simulated):
+        best = int(np.argmax(aggregate(metrics_of_states(planning_scene(p, i), states)).score))
+        out.append(reference_proposal_states(p.scene.ego, g.extend(best)))
     return out
 
 

@@ -1,18 +1,28 @@
-"""A PDM-Closed-like reference planner, for scenes that come without a reference trajectory.
+"""PDM-Closed, the reference planner of NAVSIM v1.1's metric caching (``pdm_closed``), re-implemented.
 
-Built like NAVSIM's metric-cache PDM-Closed: IDM policies at five fractions of the speed limit times three
-paths (route centreline and +-1 m parallels) = 15 proposals, unrolled along their paths; each is simulated
-with the LQR + bicycle model and scored by the PDM scorer itself, and the best proposal's unrolled states
-become the reference trajectory. PDM-Closed quirks kept: the leading agent is searched every second step
-(at step 1 the all-zero initial lead forces one braking step), objects count when they touch the driving
-corridor ahead, leading-agent distance is the polygon distance from the ego box.
+The same steps as ``PDMClosedPlanner.compute_planner_trajectory`` at its first iteration, given the
+inputs NAVSIM's map code derives (centreline, route lanes, drivable map, the current lane's speed limit):
 
-Differences from PDM-Closed: it scores against the logged future (PDM-Closed forecasts the current
-detections at constant velocity), it follows the scene's centreline instead of a lane-graph search, and
-red lights are not modelled (v1.1 scoring ignores them too).
+1. forecast (``PDMObservation.update``): the objects observed at t0 within 100 m of the ego centre (the
+   nearest 50 vehicles, 25 pedestrians, 10 bicycles and 50 static objects), agents moved at constant
+   speed along their heading, one occupancy map every 2nd step (step ``t`` sees the map of ``t // 2``);
+   objects already overlapping the ego at t0 are ignored from then on;
+2. 15 proposals: IDM at 0.2 ... 1.0 of the speed limit (15 m/s without one) along the centreline and its
+   -1 m / +1 m parallels, unrolled 40 steps of 0.1 s (``PDMGenerator.generate_proposals``);
+3. each proposal simulated (LQR + bicycle, :mod:`.simulation`) and scored by the PDM scorer against the
+   forecast; the best (first maximum) is unrolled on to 50 steps (``generate_trajectory``).
+
+PDMGenerator quirks kept: the leading agent is searched every 2nd step only, so step 1 sees the all-zero
+initial lead and brakes; one leading-agent row is shared by the proposals of a path, so fields a
+proposal does not set keep the previous proposal's values; the driving corridor is the path's vertices
+between the ego and the 5 s reach at the top speed (``PDMPath.substring``), buffered by the half width;
+the free-road lead sits at the path's end with the ego's half length as its rear.
+Not modelled: red traffic lights (NAVSIM v1.1's logs give none to the metric caching).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -20,112 +30,251 @@ import shapely.ops
 
 from . import constants as C
 from .constants import ReferencePlannerConfig
-from .ego_box import ego_coords, polygons
+from .ego_box import box_coords, ego_coords, polygons
+from .observation import Observation
+from .scene import ScoringScene, Track
 from .simulation import normalize_angle
-from .trajectory import HEADING, STATE_SIZE, X, Y
+from .trajectory import HEADING, STATE_SIZE, X, Y, _interp_linear
+
+PROGRESS, VELOCITY, LENGTH_REAR = range(3)  # leading-agent row (LeadingAgentIndex)
+_DYNAMIC_ORDER = ("vehicle", "pedestrian", "bicycle")
 
 
-class _Path:
-    """A discrete path with arc-length interpolation (``PDMPath``)."""
+class PDMPath:
+    """A discrete ``(n, 3)`` path, interpolated by arc length exactly like NAVSIM's ``PDMPath``."""
 
     def __init__(self, poses: np.ndarray):
+        poses = np.asarray(poses, dtype=np.float64)
+        self.discrete = poses
         self.poses = poses.copy()
-        self.poses[:, 2] = np.unwrap(self.poses[:, 2])
-        self.progress = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1))])
+        self.poses[:, 2] = np.unwrap(self.poses[:, 2], axis=0)
+        diff = np.concatenate(([np.diff(poses[:, 0])], [np.diff(poses[:, 1])]), axis=0)
+        self.progress = np.cumsum(np.append(0.0, np.linalg.norm(diff, axis=0)), dtype=np.float64)
         self.length = float(self.progress[-1])
-        self.line = shapely.LineString(poses[:, :2])
+        self.linestring = shapely.linestrings(self.poses[:, :2])
+        order = np.argsort(self.progress, kind="mergesort")  # what interp1d does with unsorted x
+        self._x, self._y = self.progress[order], self.poses[order]
 
     def interpolate(self, distances: np.ndarray) -> np.ndarray:
-        d = np.clip(distances, 1e-5, self.length)
-        out = np.stack([np.interp(d, self.progress, self.poses[:, k]) for k in range(3)], axis=-1)
+        d = np.clip(np.atleast_1d(np.asarray(distances, dtype=np.float64)), 1e-5, self.length)
+        out = _interp_linear(self._x, self._y, d)
         out[..., 2] = normalize_angle(out[..., 2])
+        out[np.isnan(out)] = 0.0
         return out
 
     def project(self, xy: np.ndarray) -> np.ndarray:
-        return shapely.line_locate_point(self.line, shapely.points(xy))
+        return shapely.line_locate_point(self.linestring, shapely.points(np.asarray(xy).reshape(-1, 2)))
 
     def substring(self, start: float, end: float) -> shapely.LineString:
-        return shapely.ops.substring(self.line, max(0.0, start), min(self.length, end))
+        """The path's own vertices between two distances (falling back to shapely's substring)."""
+        start, end = np.clip(start, 0.0, self.length), np.clip(end, 0.0, self.length)
+        inside = (start <= self.progress) & (self.progress <= end)
+        if inside.sum() > 1:
+            return shapely.LineString(self.poses[inside, :2])
+        return shapely.ops.substring(self.linestring, start, end)
 
 
-def _parallel(poses: np.ndarray, offset: float) -> np.ndarray:
+def parallel_poses(poses: np.ndarray, offset: float) -> np.ndarray:
+    """``parallel_discrete_path``: the path shifted ``offset`` metres to its left."""
     theta = poses[:, 2] + np.pi / 2
-    return np.stack([poses[:, 0] + np.cos(theta) * offset, poses[:, 1] + np.sin(theta) * offset, poses[:, 2]], axis=1)
+    return np.stack([poses[:, 0] + np.cos(theta) * offset, poses[:, 1] + np.sin(theta) * offset, poses[:, 2]],
+                    axis=1)
+
+
+# ---- 1. forecast ------------------------------------------------------------------------------------
+
+
+def forecast_tracks(tracks: tuple[Track, ...] | list[Track], initial_state: np.ndarray,
+                    config: ReferencePlannerConfig) -> tuple[Track, ...]:
+    """PDM-Closed's constant-velocity forecast of the objects observed at t0, as 51 frames of tracks.
+
+    Static objects first, then vehicles, pedestrians, bicycles (each nearest first), the order of NAVSIM's
+    occupancy maps. Frame ``t`` holds the forecast at ``config.observation_sample_res * (t // res)`` steps.
+    """
+    h = float(initial_state[HEADING])
+    center = initial_state[:2] + C.REAR_AXLE_TO_CENTER * np.array([np.cos(h), np.sin(h)])
+    seen = [t for t in tracks if np.isfinite(t.states[0]).all()]
+    seen = [t for t in seen if np.hypot(*(t.states[0, :2] - center)) <= config.map_radius]
+    if not seen:
+        return ()
+    dist = lambda t: float(np.sum((t.states[0, :2] - center) ** 2.0) ** 0.5)
+    static = sorted((t for t in seen if not t.is_agent), key=dist)[:config.max_static_objects]
+    groups = [static]
+    for kind, cap in zip(_DYNAMIC_ORDER, config.max_dynamic_objects):
+        groups.append(sorted((t for t in seen if t.type == kind), key=dist)[:cap])
+    chosen = [t for g in groups for t in g]
+    # objects overlapping the ego at t0 are "collided" and ignored by the planner from then on
+    ego_poly = polygons(ego_coords(initial_state[None, None, :3]))[0, 0]
+    first = np.array([t.states[0] for t in chosen])
+    obj_polys = polygons(box_coords(first[:, :2], first[:, 2], np.array([t.length for t in chosen]) / 2.0,
+                                    np.array([t.width for t in chosen]) / 2.0))
+    keep = ~shapely.intersects(obj_polys, ego_poly)
+    res = config.observation_sample_res
+    samples = (np.arange(C.NUM_OBSERVATION_FRAMES) // res) * res
+    out = []
+    for t, s0, k in zip(chosen, first, keep):
+        if not k:
+            continue
+        states = np.repeat(s0[None], C.NUM_OBSERVATION_FRAMES, axis=0)
+        if t.is_agent:
+            vx, vy = s0[3], s0[4]
+            speed = float(np.hypot(vx, vy))
+            forward = np.abs(normalize_angle(s0[2] - np.arctan2(vy, vx))) < np.pi / 2
+            heading = s0[2] if forward else normalize_angle(s0[2] + np.pi)
+            dxy = np.array([np.cos(heading) * speed, np.sin(heading) * speed])
+            delta_t = samples.astype(np.float64) * C.DT
+            states[:, :2] = s0[:2] + delta_t[:, None] * dxy
+        else:
+            states[:, 3:] = 0.0
+        out.append(replace(t, states=states))
+    return tuple(out)
+
+
+# ---- 2. proposals ---------------------------------------------------------------------------------
+
+
+@dataclass
+class PlanningInputs:
+    """What PDM-Closed plans on: the scene's map, route and centreline, and the forecast observation."""
+
+    scene: ScoringScene
+    initial_state: np.ndarray
+    observation: Observation  # the forecast
+    speed_limit_mps: float | None
+
+
+def planning_inputs(prepared, config: ReferencePlannerConfig | None = None) -> PlanningInputs:
+    """The forecast for a prepared scene (``PreparedScene``): its t0 objects, not its logged future."""
+    config = config or ReferencePlannerConfig()
+    init = prepared.initial_state
+    forecast = forecast_tracks(prepared.scene.tracks, init, config)
+    return PlanningInputs(prepared.scene, init, Observation.from_tracks(forecast), prepared.scene.speed_limit_mps)
+
+
+class ProposalGenerator:
+    """``PDMGenerator``: IDM proposals along the lateral paths; ``extend`` completes the chosen one."""
+
+    def __init__(self, inputs: PlanningInputs, config: ReferencePlannerConfig):
+        self.config = config
+        self.inputs = inputs
+        obs = inputs.observation
+        limit = inputs.speed_limit_mps
+        fractions = np.asarray(config.speed_limit_fractions, dtype=np.float64)
+        self.targets = fractions * (limit if limit is not None else config.fallback_target_velocity)
+        self.n_lon = len(self.targets)
+        centerline = inputs.scene.centerline
+        self.paths = [PDMPath(centerline)] + [PDMPath(parallel_poses(centerline, o)) for o in config.lateral_offsets]
+        n = len(self.paths) * self.n_lon
+        steps = config.trajectory_poses + 1
+        self.states = np.zeros((n, steps, STATE_SIZE))
+        self.idm = np.zeros((n, steps, 2))  # progress, velocity
+        self.lead = np.zeros((n, steps, 3))  # progress, velocity, rear length
+        self._corridor: dict[int, shapely.Geometry] = {}
+        rear_axle = inputs.initial_state[:2]
+        for lat, path in enumerate(self.paths):
+            rows = self._rows(lat)
+            progress0 = float(path.project(rear_axle)[0])
+            self.idm[rows, 0] = (progress0, inputs.initial_state[3])
+            self.states[rows, 0, :3] = path.interpolate([progress0])[0]
+        self._present = [np.flatnonzero(obs.frame_entries[:, t] >= 0) for t in range(obs.frame_entries.shape[1])]
+        for lat in range(len(self.paths)):
+            for t in range(1, config.proposal_poses + 1):
+                self._step(lat, self._rows(lat), t)
+
+    def _rows(self, lat: int) -> np.ndarray:
+        return np.arange(lat * self.n_lon, (lat + 1) * self.n_lon)
+
+    @property
+    def proposals(self) -> np.ndarray:
+        """``(15, 41, 11)`` proposal states (x, y, heading set), lateral path outer, speed fraction inner."""
+        return self.states[:, :self.config.proposal_poses + 1]
+
+    def _step(self, lat: int, rows: np.ndarray, t: int) -> None:
+        self._update_lead(lat, rows, t)
+        c = self.config
+        x, v = self.idm[rows, t - 1, PROGRESS], self.idm[rows, t - 1, VELOCITY]
+        x_lead, v_lead, l_r = self.lead[rows, t, PROGRESS], self.lead[rows, t, VELOCITY], self.lead[rows, t, LENGTH_REAR]
+        target = self.targets[rows - lat * self.n_lon]
+        s_star = c.min_gap_to_lead_agent + v * c.headway_time + (v * (v - v_lead)) / (2 * np.sqrt(c.accel_max * c.decel_max))
+        s_alpha = np.maximum(x_lead - x - l_r, c.min_gap_to_lead_agent)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            v_dot = c.accel_max * (1 - (v / target) ** c.acceleration_exponent - (s_star / s_alpha) ** 2)
+        v_dot = np.clip(v_dot, -c.decel_max, c.accel_max)
+        self.idm[rows, t, PROGRESS] = x + C.DT * v
+        self.idm[rows, t, VELOCITY] = v + C.DT * v_dot
+        self.states[rows, t, :3] = self.paths[lat].interpolate(self.idm[rows, t, PROGRESS])
+
+    def _corridor_of(self, lat: int, row: int):
+        if lat not in self._corridor:
+            start = self.idm[row, 0, PROGRESS]
+            end = start + abs(float(np.max(self.targets))) * self.config.trajectory_poses * C.DT
+            line = self.paths[lat].substring(start, end)
+            self._corridor[lat] = line.buffer(C.EGO_WIDTH / 2, cap_style="square")
+        return self._corridor[lat]
+
+    def _update_lead(self, lat: int, rows: np.ndarray, t: int) -> None:
+        if t % self.config.leading_agent_update_rate != 0:
+            self.lead[rows, t] = self.lead[rows, t - 1]
+            return
+        obs = self.inputs.observation
+        path = self.paths[lat]
+        entries = obs.frame_entries[self._present[t], t]
+        if len(entries):
+            entries = entries[shapely.intersects(obs.entry_polygons[entries], self._corridor_of(lat, rows[0]))]
+        obj_progress = path.project(obs.entry_centroids[entries]) if len(entries) else np.empty(0)
+        row_values = np.zeros(3)  # one row for all proposals of the path: unset fields carry over (quirk)
+        for r in rows:
+            ego_progress = self.idm[r, t - 1, PROGRESS]
+            ahead = obj_progress > ego_progress
+            if ahead.any():
+                cand = entries[ahead]
+                ego_poly = polygons(ego_coords(self.states[r, t - 1, :3][None, None]))[0, 0]
+                dist = shapely.distance(ego_poly, obs.entry_polygons[cand])
+                j = int(np.argmin(dist))
+                row_values[PROGRESS] = ego_progress + dist[j]
+                track = obs.entry_track[cand[j]]
+                if obs.is_agent[track]:
+                    rel = normalize_angle(obs.first_heading[track] - self.states[r, t - 1, HEADING])
+                    row_values[VELOCITY] = obs.first_speed[track] * np.cos(rel)
+                else:
+                    row_values[VELOCITY] = 0.0
+            else:
+                row_values[PROGRESS] = path.linestring.length
+                row_values[LENGTH_REAR] = C.EGO_LENGTH / 2
+            self.lead[r, t] = row_values
+
+    def extend(self, best: int) -> np.ndarray:
+        """Unroll proposal ``best`` to the trajectory horizon; ``(51, 3)`` world-frame rear-axle poses."""
+        lat = best // self.n_lon
+        rows = np.array([best])
+        for t in range(self.config.proposal_poses + 1, self.config.trajectory_poses + 1):
+            self._step(lat, rows, t)
+        return self.states[best][:, [X, Y, HEADING]].copy()
 
 
 def unroll_proposals(prepared, config: ReferencePlannerConfig | None = None) -> np.ndarray:
-    """``(L * S, 41, 11)`` IDM proposals (lateral path outer, speed fraction inner), world frame."""
+    """``(15, 41, 11)`` PDM-Closed proposals of a prepared scene (lateral path outer, speed inner)."""
     config = config or ReferencePlannerConfig()
-    scene = prepared.scene
-    init = prepared.initial_state
-    obs = prepared.observation
-    limit = scene.speed_limit_mps if scene.speed_limit_mps is not None else config.fallback_target_velocity
-    targets = np.asarray(config.speed_limit_fractions) * limit
-    n_lon = len(targets)
-    dt, steps = C.DT, C.NUM_POSES
-    horizon_steps = C.NUM_OBSERVATION_FRAMES - 1  # PDM-Closed's trajectory sampling: 50 poses
-    out = []
-    for offset in config.lateral_offsets:
-        path = _Path(scene.centerline if offset == 0.0 else _parallel(scene.centerline, offset))
-        progress0 = float(path.project(init[None, :2])[0])
-        states = np.zeros((n_lon, steps + 1, STATE_SIZE))
-        states[:, 0, :3] = path.interpolate(np.array([progress0]))[0]
-        x = np.full(n_lon, progress0)
-        v = np.full(n_lon, init[3])
-        lead = np.zeros((n_lon, 3))  # progress, velocity, rear length (all zero before the first search)
-        corridor = path.substring(progress0, progress0 + abs(targets.max()) * horizon_steps * dt).buffer(
-            C.EGO_WIDTH / 2, cap_style="square")
-        for t in range(1, steps + 1):
-            if t % config.leading_agent_update_rate == 0:
-                lead = _leading_agents(obs, t, corridor, path, x, states[:, t - 1], C.EGO_LENGTH / 2)
-            s_star = (config.min_gap_to_lead_agent + v * config.headway_time
-                      + (v * (v - lead[:, 1])) / (2 * np.sqrt(config.accel_max * config.decel_max)))
-            s_alpha = np.maximum(lead[:, 0] - x - lead[:, 2], config.min_gap_to_lead_agent)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                v_dot = config.accel_max * (1 - (v / targets) ** config.acceleration_exponent - (s_star / s_alpha) ** 2)
-            v_dot = np.clip(np.nan_to_num(v_dot, nan=-config.decel_max), -config.decel_max, config.accel_max)
-            x, v = x + dt * v, v + dt * v_dot
-            states[:, t, :3] = path.interpolate(x)
-        out.append(states)
-    return np.concatenate(out)
+    return ProposalGenerator(planning_inputs(prepared, config), config).proposals
 
 
-def _leading_agents(obs, t: int, corridor, path: _Path, ego_progress: np.ndarray, ego_states: np.ndarray,
-                    free_rear: float) -> np.ndarray:
-    lead = np.zeros((len(ego_progress), 3))
-    lead[:, 0] = path.length
-    lead[:, 2] = free_rear
-    entries = obs.frame_entries[:, t]
-    entries = entries[entries >= 0]
-    if len(entries):
-        entries = entries[shapely.intersects(corridor, obs.entry_polygons[entries])]
-    if len(entries) == 0:
-        return lead
-    obj_progress = path.project(obs.entry_centroids[entries])
-    ego_polys = polygons(ego_coords(ego_states[None, :, :3]))[0]
-    for i in range(len(ego_progress)):
-        ahead = obj_progress > ego_progress[i]
-        if not ahead.any():
-            continue
-        cand = entries[ahead]
-        dist = shapely.distance(ego_polys[i], obs.entry_polygons[cand])
-        j = int(np.argmin(dist))
-        e = cand[j]
-        track = obs.entry_track[e]
-        lead[i] = (ego_progress[i] + dist[j], 0.0, 0.0)
-        if obs.is_agent[track]:
-            rel = normalize_angle(obs.first_heading[track] - ego_states[i, HEADING])
-            lead[i, 1] = obs.first_speed[track] * np.cos(rel)
-    return lead
+# ---- 3. choose ------------------------------------------------------------------------------------
 
 
-def plan_reference(prepared, score_fn, config: ReferencePlannerConfig | None = None) -> np.ndarray:
-    """The best of the 15 proposals as ``(41, 3)`` world-frame rear-axle poses.
+def planning_scene(prepared, inputs: PlanningInputs):
+    """The prepared scene PDM-Closed scores its proposals in: same map, route, centreline; the forecast."""
+    return replace(prepared, observation=inputs.observation, reference=None)
 
-    ``score_fn(proposal_states) -> scores`` scores the proposals together (the PDM scorer, injected to keep
-    this module free of the aggregation code).
-    """
-    proposals = unroll_proposals(prepared, config or ReferencePlannerConfig())
-    scores = score_fn(proposals)
-    best = int(np.argmax(scores))
-    return proposals[best][:, [X, Y, HEADING]]
+
+def plan_reference(prepared, config: ReferencePlannerConfig | None = None) -> np.ndarray:
+    """PDM-Closed's trajectory for a prepared scene: ``(51, 3)`` rear-axle poses at t0 + k * 0.1 s."""
+    from .engine import aggregate, metrics_of_states
+    from .simulation import simulate
+
+    config = config or ReferencePlannerConfig()
+    inputs = planning_inputs(prepared, config)
+    gen = ProposalGenerator(inputs, config)
+    states = simulate(gen.proposals, inputs.initial_state)
+    best = int(np.argmax(aggregate(metrics_of_states(planning_scene(prepared, inputs), states)).score))
+    return gen.extend(best)
+

@@ -10,7 +10,7 @@ The on-disk form is the fixture format ``navsim-ref-scene/1`` (see
 * ``tracks``: ``{track_token, type, length, width, height?, states}`` with 51 states ``[x, y, heading,
   vx, vy]`` of the box centre (world-frame velocity) at 0.0 ... 5.0 s, ``null`` where absent;
 * ``reference_trajectory`` (optional): 41 rear-axle states ``[x, y, heading, ...]`` at t0 + k * 0.1 s,
-  the stand-in for PDM-Closed's output; without it the built-in reference planner is used;
+  PDM-Closed's output (its 51 states may be given); without it the built-in PDM-Closed plans one;
 * ``agent_trajectory`` (optional): a trajectory to score (the fixtures' "proposal 1"), ``[x, y, heading]``
   rows in the ego rear-axle frame at ``agent_interval_s`` (default 0.5 s);
 * ``expert_trajectory`` (optional): the logged human driver's future, same frame, at
@@ -245,7 +245,7 @@ def scene_from_dict(d: Any, where: str = "scene") -> ScoringScene:
             raise SceneFormatError(f"{where}.tracks: duplicate track_token {t.token!r}")
         seen.add(t.token)
     ref = d.get("reference_trajectory")
-    ref_arr = None if ref is None else _array(ref, f"{where}.reference_trajectory", 3, rows=NUM_STATES, more_cols=True)
+    ref_arr = None if ref is None else _array(ref, f"{where}.reference_trajectory", 3, min_rows=NUM_STATES, more_cols=True)
     agent = d.get("agent_trajectory")
     agent_arr = None if agent is None else _array(agent, f"{where}.agent_trajectory", 3)
     interval = _num(d.get("agent_interval_s", 0.5), f"{where}.agent_interval_s")

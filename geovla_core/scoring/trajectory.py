@@ -109,7 +109,7 @@ def agent_proposal_states(ego, poses: np.ndarray, interval_s: float) -> np.ndarr
 
 
 def reference_proposal_states(ego, reference: np.ndarray) -> np.ndarray:
-    """A world-frame 41-state reference (PDM-Closed stand-in, at t0 + k * 0.1 s) -> proposal states."""
+    """A world-frame reference (41 or more states at t0 + k * 0.1 s, e.g. PDM-Closed's 51) -> proposal states."""
     reference = np.asarray(reference, dtype=np.float64)
     n = len(reference)
     times = ego.time_us + np.arange(n, dtype=np.int64) * int(DT * 1e6)
