@@ -51,8 +51,12 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"{args.config}: data.scenes is not set: give a scene dataset, e.g. data.scenes=runs/scenes")
     from ..scenes.dataset import SceneDataset
 
+    from ..seeding import derive_seed, isolated_rng
+
     scenes = SceneDataset(data["scenes"], split=data.get("split"))
-    planner = get_registry("planner").get(planner_cfg["name"])(dict(planner_cfg.get("config") or {}))
+    seed = int((cfg.get("finetune") or {}).get("seed", 0))
+    with isolated_rng(derive_seed(seed, "planner", planner_cfg["name"])):  # decoder init: seeded, isolated
+        planner = get_registry("planner").get(planner_cfg["name"])(dict(planner_cfg.get("config") or {}))
     out = Path(cfg.get("output_dir") or "runs/finetune")
     if cfg.get("geo"):
         if args.resume:

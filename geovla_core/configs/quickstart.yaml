@@ -23,6 +23,7 @@ qa:
   kind: static
 backbone:                  # a tiny random LLaVA-style backbone (geovla-adapter-hf), shared by both planners
   name: llava
+  tokenizer_corpus: 500     # static + dynamic Geo-QA texts per kind for the tokenizer, drawn apart from qa.n
   tiny: {seed: 0, image_size: 64, patch_size: 8, vision_hidden: 64, llm_hidden: 96, layers: 2, vocab_size: 768}
 pretrain:                  # stage 1 (Geo-VLA only); ~3 min on 1 CPU thread (measured: examples/pretrain_tiny.py)
   epochs: 6                # still improving at 3 epochs (QA loss 5.0 at 3 epochs of lr 5e-4, 1.2 after these 6)

@@ -19,8 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-import numpy as np
-
 from ..errors import ConfigError
 from ..plugins import get_registry
 from .report import REFERENCE, Row, format_rows, paired_difference
@@ -123,6 +121,24 @@ def build_geoqa(cfg: Any, scenes_dir: Path, out: Path) -> Any:
     return GeoQADataset(out)
 
 
+def tokenizer_corpus(scenes_dir: Path, n: int, seed: int) -> list[str]:
+    """The texts the tiny backbone's tokenizer is trained on: ``n`` static and ``n`` dynamic Geo-QA
+    questions and answers from their own seeded draw, so the baseline backbone (its vocabulary
+    included) does not change with the Geo-QA set used by stage 1 (``qa.n``, ``qa.kind``)."""
+    from ..qa.build import build_records, select_generators
+    from ..qa.sampling import balanced_samples
+    from ..qa.sources import scenes_from_dataset
+    from ..seeding import derive_seed
+
+    qa_scenes = scenes_from_dataset(scenes_dir, split="train")
+    texts: list[str] = []
+    for kind in ("static", "dynamic"):
+        samples = balanced_samples(qa_scenes, select_generators(kind), n, derive_seed(seed, "tokenizer", kind))
+        records = build_records(samples, kind)
+        texts += [r.question for r in records] + [r.answer for r in records]
+    return texts
+
+
 def make_backbone(cfg: Any, corpus: Sequence[str], out: Path) -> Path:
     """Build the tiny random backbone once and save it: every condition loads its own copy from here."""
     factory = get_registry("backbone").get(str(cfg.backbone.name))
@@ -150,9 +166,8 @@ def _json_rows(rows: list[Row]) -> list[dict[str, Any]]:
 
 def run_quickstart(cfg: Any, log: Callable[[str], None] = print) -> QuickstartResult:
     """Run every step; returns the table rows (what the run measured) and where everything was written."""
-    import torch
-
     from ..recipe.stage1 import pretrain
+    from ..seeding import derive_seed, isolated_rng
     from ..recipe.stage2 import finetune
     from ..scenes.dataset import SceneDataset
     from .evaluation import Evaluator, pick_eval_indices
@@ -160,8 +175,6 @@ def run_quickstart(cfg: Any, log: Callable[[str], None] = print) -> QuickstartRe
 
     out = Path(str(cfg.output_dir)).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(int(cfg.seed))
-    np.random.seed(int(cfg.seed))
     clock = _Clock(log)
 
     scenes_dir = out / "scenes"
@@ -180,11 +193,13 @@ def run_quickstart(cfg: Any, log: Callable[[str], None] = print) -> QuickstartRe
         same = SceneDataset(out / "scenes_same_maps", split="train")
 
     qa = clock.step("building Geo-QA from the training scenes", lambda: build_geoqa(cfg, scenes_dir, out / "geoqa"))
-    corpus = [r.question for r in qa.records] + [r.answer for r in qa.records]
+    corpus = tokenizer_corpus(scenes_dir, int(cfg.backbone.get("tokenizer_corpus", 500)), int(cfg.seed))
     base_dir = clock.step("building the tiny backbone", lambda: make_backbone(cfg, corpus, out / "backbone"))
 
     def stage1() -> Any:
-        return pretrain(load_backbone(cfg, base_dir), qa, _to_dict(cfg.pretrain), out / "stage1")
+        settings = _to_dict(cfg.pretrain)
+        settings.setdefault("seed", derive_seed(int(cfg.seed), "stage1"))
+        return pretrain(load_backbone(cfg, base_dir), qa, settings, out / "stage1")
 
     s1 = clock.step("stage 1: geometry-aware pretraining on Geo-QA", stage1)
     stage1_info = {"before": s1.eval_before, "after": s1.eval_after, "steps": s1.steps,
@@ -208,15 +223,19 @@ def run_quickstart(cfg: Any, log: Callable[[str], None] = print) -> QuickstartRe
             method = label if condition == "baseline" else f"{label} + Geo-VLA"
 
             def run(name=name, planner_cfg=planner_cfg, condition=condition, backbone_dir=backbone_dir, method=method):
-                torch.manual_seed(int(cfg.seed))
-                planner = get_registry("planner").get(name)({**planner_cfg, "backbone": load_backbone(cfg, backbone_dir)})
+                # each planner's own generator, the same for its two conditions: they differ only in the backbone
+                row_seed = derive_seed(int(cfg.seed), "stage2", name)
+                with isolated_rng(row_seed):
+                    planner = get_registry("planner").get(name)({**planner_cfg, "backbone": load_backbone(cfg, backbone_dir)})
                 fine = _to_dict(cfg.finetune)
+                fine.setdefault("seed", row_seed)
                 fine.setdefault("cache", {})["dir"] = str(out / "feature_cache" / condition)
                 result = finetune(planner, train, fine, out / "stage2" / f"{name}_{condition}")
-                row, preds = evaluator.evaluate_planner(method, result.planner)
-                blank = evaluator.evaluate_planner(f"{method} (blank image)", result.planner, blank=True)[0] \
-                    if blank_rows else None
-                same_row = same_eval.evaluate_planner(method, result.planner)[0] if same_eval is not None else None
+                with isolated_rng(derive_seed(row_seed, "eval")):  # any sampling at inference: seeded too
+                    row, preds = evaluator.evaluate_planner(method, result.planner)
+                    blank = evaluator.evaluate_planner(f"{method} (blank image)", result.planner, blank=True)[0] \
+                        if blank_rows else None
+                    same_row = same_eval.evaluate_planner(method, result.planner)[0] if same_eval is not None else None
                 return row, preds, blank, same_row
 
             row, preds, blank, same_row = clock.step(f"stage 2 + scoring: {method}", run)

@@ -21,6 +21,7 @@ from typing import Any, Callable, Sequence
 import torch
 from torch import nn
 
+from ..seeding import isolated_rng
 from ..errors import ValidationError
 from . import distributed as D
 from . import fsdp as F
@@ -116,7 +117,9 @@ def pretrain(backbone: nn.Module, dataset: Sequence[dict[str, Any]], config: Any
     cfg = config.validate() if isinstance(config, Stage1Config) else load_config(config)
     info = D.init_distributed(cfg.device, cfg.distributed.backend)
     try:
-        return _Run(cfg, info, backbone, dataset, eval_dataset, Path(output_dir), frozen, callbacks).run(resume)
+        # its own seeded generators: the result never depends on what the process drew before
+        with isolated_rng(cfg.seed):
+            return _Run(cfg, info, backbone, dataset, eval_dataset, Path(output_dir), frozen, callbacks).run(resume)
     finally:
         D.shutdown(info)
 

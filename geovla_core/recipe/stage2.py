@@ -34,6 +34,7 @@ from ..types import PlanningInput, Trajectory, stack_inputs
 from .config import OptimSettings
 from .distributed import pick_device
 from .feature_cache import FeatureCache, build_feature_cache, open_if_valid
+from ..seeding import isolated_rng
 from .checkpoint import CheckpointError, latest_checkpoint, rng_state, save_checkpoint, set_rng_state
 from .lora import FrozenParameterError, fingerprint
 from .optim import autocast, build_optimizer, build_scheduler, clip_gradients
@@ -197,6 +198,13 @@ def finetune(planner: Any, dataset: Sequence[Any], config: Any = None, output_di
     (with ``checkpoint_every``) and ``planner/``.
     """
     cfg = config.validate() if isinstance(config, Stage2Config) else load_stage2_config(config)
+    # its own seeded generators: the result never depends on what the process drew before
+    with isolated_rng(cfg.seed):
+        return _finetune(planner, dataset, cfg, output_dir, resume, callbacks)
+
+
+def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_dir: str | Path, resume: bool,
+              callbacks: Sequence[Callback]) -> Stage2Result:
     check_planner(planner)
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
