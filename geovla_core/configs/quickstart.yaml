@@ -58,4 +58,4 @@ planners:                  # registered planner name -> factory config (decoder 
   # FAST sized for ~1k trajectories: scale 2 keeps the round-trip error ~0.3 m (max 1.1 m) with no clipping
   # up to 34 m/s (scale 10 / clip 320 clipped every plan above 22 m/s, 27 m error), ~50 distinct first
   # tokens instead of ~180, and a 256-token BPE vocabulary (63 merges) instead of 1024
-  dynvla: {d_model: 64, num_layers: 2, num_heads: 4, dct_scale: 2.0, max_coefficient: 96, vocab_size: 256}
+  dynvla: {d_model: 64, num_layers: 2, num_heads: 4, dct_scale: 2.0, max_coefficient: 96, vocab_size: 256, normalization: units}

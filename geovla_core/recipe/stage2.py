@@ -228,6 +228,9 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
         (lambda x: planner.prompt_builder(x.history, x.ego_state, x.command))
     ctx = _Context(dataset, prompt_one, int(decoder.num_poses))
     n = len(ctx)
+    fit = getattr(decoder, "fit_to_targets", None)  # optional: data-dependent preprocessing (e.g. a FAST tokenizer)
+    if callable(fit):
+        fit(ctx.target)
 
     cache: FeatureCache | None = None
     cache_build_s = None

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Optional
 
 from geovla_core import ConfigError
 
@@ -26,14 +26,22 @@ class DynVLAConfig:
     num_layers: int = 2
     num_heads: int = 4
     ffn_dim: int = 512
+    ffn_type: str = "gelu"  # "gelu" (ffn_dim is the GELU width) or "swiglu" (ffn_dim is the SwiGLU width, Llama-style)
     dropout: float = 0.0
-    # FAST action tokenizer: per-step deltas / action_units -> DCT -> round(coef * dct_scale) -> BPE
+    # FAST action tokenizer: per-step deltas -> normalisation -> DCT -> round(coef * dct_scale) -> BPE
     vocab_size: int = 1024
     dct_scale: float = 10.0
+    normalization: str = "quantile"  # "quantile" (FAST: 1st/99th percentile -> -1/1) or "units" (/ action_units)
+    action_quantiles: Optional[list[list[float]]] = None  # fitted [q01, q99] per dimension (None: not fitted yet)
+    fit_on_train: bool = True  # stage 2 fits the quantiles and BPE merges on its training targets
+    bpe: bool = True  # byte-pair merges; False: one token per quantised value
     action_units: tuple[float, float, float] = (1.0, 1.0, 0.1)
     max_coefficient: int = 320
     tokenizer_corpus_size: int = 4000
     seed: int = 0
+    # geovla's addition, not in DynVLA (off in the original preset): the constant-velocity plan's two DC
+    # symbols in the prefix
+    cv_prefix: bool = True
     # inputs scaling for the conditioning MLPs (metres, m/s)
     history_scale: float = 10.0
     state_scale: float = 10.0
@@ -59,6 +67,17 @@ class DynVLAConfig:
             raise ConfigError(f"dynvla config field 'action_units' must be 3 positive numbers, got {self.action_units!r}")
         if not 0.0 <= self.dropout < 1.0:
             raise ConfigError(f"dynvla config field 'dropout' must be in [0, 1), got {self.dropout!r}")
+        if self.ffn_type not in ("gelu", "swiglu"):
+            raise ConfigError(f"dynvla config field 'ffn_type' must be 'gelu' or 'swiglu', got {self.ffn_type!r}")
+        if self.normalization not in ("quantile", "units"):
+            raise ConfigError(f"dynvla config field 'normalization' must be 'quantile' or 'units', "
+                              f"got {self.normalization!r}")
+        q = self.action_quantiles
+        if q is not None and (len(q) != 3 or any(len(r) != 2 or not float(r[1]) >= float(r[0]) for r in q)):
+            raise ConfigError(f"dynvla config field 'action_quantiles' must be 3 [low, high] pairs, got {q!r}")
+        for name in ("fit_on_train", "bpe", "cv_prefix"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"dynvla config field '{name}' must be true or false, got {getattr(self, name)!r}")
         if self.vocab_size < 2 * self.max_coefficient + 1:
             raise ConfigError(
                 f"dynvla config: vocab_size {self.vocab_size} is smaller than the base alphabet of "
@@ -73,6 +92,8 @@ class DynVLAConfig:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["action_units"] = list(self.action_units)
+        if self.action_quantiles is not None:
+            d["action_quantiles"] = [[float(a), float(b)] for a, b in self.action_quantiles]
         return d
 
     @classmethod
@@ -89,6 +110,15 @@ class DynVLAConfig:
 
     @classmethod
     def original(cls, **overrides: Any) -> DynVLAConfig:
-        """The published scale: an 8B-class decoder (Emu3: d 4096, 32 layers, 32 heads) and 2048 FAST tokens."""
-        sizes = dict(d_model=4096, num_layers=32, num_heads=32, ffn_dim=14336, vocab_size=2048)
+        """DynVLA's token interface at its published scale: an Emu3-8B-sized Llama-style decoder (d 4096,
+        32 layers, 32 heads, SwiGLU width 14336), FAST with quantile normalisation, scale 10 and 2048 BPE
+        tokens, no constant-velocity symbols.
+
+        In DynVLA the VLM itself decodes these tokens. geovla keeps a separate decoder because Geo-VLA's
+        stage 2 trains the decoder alone on a frozen, geometry-adapted backbone: decoding with the VLM would
+        make stage 2 train (or LoRA) the backbone's language model and so undo that separation; the
+        backbone contract also exposes hidden states only, not an LM head to extend with action tokens.
+        """
+        sizes = dict(d_model=4096, num_layers=32, num_heads=32, ffn_dim=14336, ffn_type="swiglu", vocab_size=2048,
+                     normalization="quantile", bpe=True, cv_prefix=False)
         return cls(**{**sizes, **overrides})

@@ -2,16 +2,17 @@
 
 Sequence fed to a causal transformer decoder that cross-attends to the backbone tokens F::
 
-    [history] [ego state] [command] [CV DC_x] [CV DC_y] <BOA> a_1 ... a_L <EOA>
+    [history] [ego state] [command] ([CV DC_x] [CV DC_y])  <BOA> a_1 ... a_L <EOA>
 
-Training is next-token cross-entropy on ``a_1 .. a_L <EOA>`` (the conditioning prefix is never a
-target). Inference is greedy decoding constrained so that the tokens always cover exactly ``3 n``
-quantised coefficients: a token is allowed only if it fits in what is left, and decoding stops when
-nothing is left. Every quantised value is a token of its own, so the constraint can always be met, and
-the dequantised, inverse-DCT'd result is finite by construction.
+(the two constant-velocity symbols only with ``cv_prefix``, geovla's addition). Training is next-token
+cross-entropy on ``a_1 .. a_L <EOA>`` (the conditioning prefix is never a target). Inference decodes
+until the model emits ``<EOA>`` (coefficients after it are zero, see the tokenizer); a token is allowed
+only if it fits in the ``3 n`` coefficients still free, and once none are free ``<EOA>`` is the only
+choice, so the result is always a finite trajectory. Decoding keeps a key/value cache (``use_cache``,
+the same outputs as recomputing the whole sequence every step).
 
-DynVLA also decodes 16 "dynamics tokens" from a VQ tokenizer of future frames before the actions;
-our planning samples carry no future frames, so this decoder models the action tokens only.
+The layers are pre-norm: LayerNorm + GELU feed-forward by default, RMSNorm + SwiGLU
+(``ffn_type="swiglu"``, ``ffn_dim`` the SwiGLU width as in Llama/Emu3) in the original preset.
 """
 
 from __future__ import annotations
@@ -19,51 +20,150 @@ from __future__ import annotations
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from geovla_core import BackboneOutput, ValidationError
 
 from .configuration_dynvla import DynVLAConfig
 from .processing_dynvla import FASTActionTokenizer
 
-_PREFIX = 5  # history, ego state, command, constant-velocity DC_x and DC_y symbols
+#: special tokens after the action vocabulary, in this order
+SPECIALS = ("<PAD>", "<BOA>", "<EOA>", "<BOD>", "<EOD>")
 
 
 def _mlp(d_in: int, d: int) -> nn.Sequential:
     return nn.Sequential(nn.Linear(d_in, d), nn.GELU(), nn.Linear(d, d))
 
 
+class FeedForward(nn.Module):
+    def __init__(self, d: int, hidden: int, kind: str, dropout: float) -> None:
+        super().__init__()
+        self.kind = kind
+        if kind == "swiglu":
+            self.gate, self.up = nn.Linear(d, hidden, bias=False), nn.Linear(d, hidden, bias=False)
+            self.down = nn.Linear(hidden, d, bias=False)
+        else:
+            self.fc1, self.fc2 = nn.Linear(d, hidden), nn.Linear(hidden, d)
+        self.drop = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.kind == "swiglu":
+            return self.drop(self.down(F.silu(self.gate(x)) * self.up(x)))
+        return self.drop(self.fc2(F.gelu(self.fc1(x))))
+
+
+class Attention(nn.Module):
+    def __init__(self, d: int, heads: int, bias: bool) -> None:
+        super().__init__()
+        self.heads = heads
+        self.q, self.k, self.v, self.o = (nn.Linear(d, d, bias=bias) for _ in range(4))
+
+    def _split(self, x: torch.Tensor) -> torch.Tensor:
+        b, n, d = x.shape
+        return x.view(b, n, self.heads, d // self.heads).transpose(1, 2)
+
+    def kv(self, src: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self._split(self.k(src)), self._split(self.v(src))
+
+    def attend(self, x: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor | None = None,
+               causal: bool = False) -> torch.Tensor:
+        a = F.scaled_dot_product_attention(self._split(self.q(x)), k, v, attn_mask=mask, is_causal=causal)
+        return self.o(a.transpose(1, 2).flatten(2))
+
+
+class DecoderLayer(nn.Module):
+    """Pre-norm: causal self-attention (with an optional key/value cache), cross-attention to F, feed-forward."""
+
+    def __init__(self, config: DynVLAConfig) -> None:
+        super().__init__()
+        d, llama = config.d_model, config.ffn_type == "swiglu"
+        norm = (lambda: nn.RMSNorm(d, eps=1e-6)) if llama else (lambda: nn.LayerNorm(d))
+        self.norm1, self.norm2, self.norm3 = norm(), norm(), norm()
+        self.self_attn = Attention(d, config.num_heads, bias=not llama)
+        self.cross_attn = Attention(d, config.num_heads, bias=not llama)
+        self.ffn = FeedForward(d, config.ffn_dim, config.ffn_type, config.dropout)
+        self.drop = nn.Dropout(config.dropout)
+
+    def forward(self, x: torch.Tensor, memory_kv: tuple[torch.Tensor, torch.Tensor], memory_mask: torch.Tensor,
+                cache: dict | None = None) -> torch.Tensor:
+        h = self.norm1(x)
+        k, v = self.self_attn.kv(h)
+        past = 0
+        if cache is not None:
+            if "k" in cache:
+                past = cache["k"].shape[2]
+                k, v = torch.cat([cache["k"], k], 2), torch.cat([cache["v"], v], 2)
+            cache["k"], cache["v"] = k, v
+        n = x.shape[1]
+        if past == 0:
+            a = self.self_attn.attend(h, k, v, causal=n > 1)
+        elif n == 1:
+            a = self.self_attn.attend(h, k, v)  # the new position sees everything before it
+        else:
+            mask = torch.ones(n, past + n, dtype=torch.bool, device=x.device).tril(past)
+            a = self.self_attn.attend(h, k, v, mask=mask)
+        x = x + self.drop(a)
+        x = x + self.drop(self.cross_attn.attend(self.norm2(x), *memory_kv, mask=memory_mask))
+        return x + self.ffn(self.norm3(x))
+
+
 class DynVLADecoder(nn.Module):
-    """``ActionDecoder`` over FAST tokens. ``feature_dim`` is the backbone's ``hidden_size`` (d_h)."""
+    """``ActionDecoder`` over FAST tokens. ``feature_dim`` is the backbone's ``hidden_size`` (d_h).
+
+    Besides the contract it offers ``fit_to_targets`` (stage 2 fits the tokenizer on its training split)
+    and, for RL, ``rl_sample`` / ``rl_log_prob`` (per-token log-probabilities of sampled action tokens).
+    """
 
     def __init__(self, config: DynVLAConfig, feature_dim: int, tokenizer: FASTActionTokenizer | None = None):
         super().__init__()
         self.config = config
         self.num_poses, self.interval_s = config.num_poses, config.interval_s
         self.feature_dim = int(feature_dim)
-        self.tokenizer = tokenizer or FASTActionTokenizer(config)
-        v = self.tokenizer.vocab_size
-        self.pad_id, self.boa_id, self.eoa_id = v, v + 1, v + 2
-        self.total_vocab = v + 3
+        v = config.vocab_size  # table size: the fitted BPE vocabulary may be smaller (the rest is never chosen)
+        self.pad_id, self.boa_id, self.eoa_id, self.bod_id, self.eod_id = range(v, v + len(SPECIALS))
+        self.total_vocab = v + len(SPECIALS)
         self.max_action_tokens = config.num_coefficients  # worst case: one token per coefficient
+        self.prefix_len = 5 if config.cv_prefix else 3
         d = config.d_model
         self.feature_proj = nn.Sequential(nn.Linear(self.feature_dim, d), nn.LayerNorm(d))
         self.history_mlp = _mlp(config.history_len * 3, d)
         self.state_mlp = _mlp(4, d)
         self.command_emb = nn.Embedding(4, d)
         self.token_emb = nn.Embedding(self.total_vocab, d)
-        self.pos_emb = nn.Embedding(_PREFIX + 1 + self.max_action_tokens + 1, d)
-        layer = nn.TransformerDecoderLayer(d, config.num_heads, config.ffn_dim, config.dropout,
-                                           activation="gelu", batch_first=True, norm_first=True)
-        self.transformer = nn.TransformerDecoder(layer, config.num_layers)
-        self.norm = nn.LayerNorm(d)
-        # tied input/output embeddings (as in the LMs DynVLA builds on): logits = token_emb(h) + lm_bias. With
-        # them, copying a prefix symbol (the constant-velocity DC coefficient below) into the output is one
-        # attention hop, not a per-class mapping that ~1k training trajectories cannot teach. (A bias of its
-        # own rather than a shared nn.Linear: safetensors refuses tensors shared between two keys.)
+        self.pos_emb = nn.Embedding(self.prefix_len + 1 + self.max_action_tokens + 1, d)
+        self.layers = nn.ModuleList(DecoderLayer(config) for _ in range(config.num_layers))
+        self.norm = nn.RMSNorm(d, eps=1e-6) if config.ffn_type == "swiglu" else nn.LayerNorm(d)
+        # tied input/output embeddings (as in the LMs DynVLA builds on): logits = token_emb(h) + lm_bias. (A bias
+        # of its own rather than a shared nn.Linear: safetensors refuses tensors shared between two keys.)
         self.lm_bias = nn.Parameter(torch.zeros(self.total_vocab))
         nn.init.normal_(self.token_emb.weight, std=d ** -0.5)  # unit-scale logits at init (N(0, 1) rows give ~sqrt(d))
-        lengths = np.concatenate([self.tokenizer.token_lengths(), np.zeros(3, dtype=np.int64)])
-        self.register_buffer("token_len", torch.from_numpy(lengths), persistent=False)
+        self.register_buffer("token_len", torch.zeros(self.total_vocab, dtype=torch.long), persistent=False)
+        self.register_buffer("is_action", torch.zeros(self.total_vocab, dtype=torch.bool), persistent=False)
+        self._set_tokenizer(tokenizer or FASTActionTokenizer(config))
+
+    def _set_tokenizer(self, tokenizer: FASTActionTokenizer) -> None:
+        self.tokenizer = tokenizer
+        lengths = torch.from_numpy(tokenizer.token_lengths())
+        self.token_len.zero_()
+        self.token_len[: len(lengths)] = lengths.to(self.token_len.device)
+        self.is_action.zero_()
+        self.is_action[: len(lengths)] = True
+
+    def fit_to_targets(self, targets: torch.Tensor) -> bool:
+        """Fit the FAST statistics and merges on stage 2's training targets ``(N, n, 3)``, once.
+
+        Done only for a decoder whose tokenizer has not yet seen data (``config.action_quantiles`` unset) and
+        with ``fit_on_train``; returns whether it refitted. A loaded or resumed planner keeps its tokenizer.
+        """
+        if not self.config.fit_on_train or self.config.action_quantiles is not None:
+            return False
+        from .processing_dynvla import fit_quantiles
+
+        poses = targets.detach().double().cpu().numpy()
+        tok = FASTActionTokenizer.fit(self.config, poses)
+        self.config.action_quantiles = tok.quantiles if tok.quantiles is not None else fit_quantiles(poses)
+        self._set_tokenizer(tok)
+        return True
 
     # ------------------------------------------------------------------ pieces
     def _check(self, features: BackboneOutput, history: torch.Tensor) -> None:
@@ -79,15 +179,13 @@ class DynVLADecoder(nn.Module):
         c = self.config
         h = self.history_mlp(history.flatten(1).float() / c.history_scale)
         s = self.state_mlp(ego_state.float() / c.state_scale)
-        cv = self.token_emb(self.constant_velocity_symbols(ego_state))  # (B, 2, d)
-        return torch.cat([torch.stack([h, s, self.command_emb(command.long())], 1), cv], 1)  # (B, 5, d)
+        parts = [torch.stack([h, s, self.command_emb(command.long())], 1)]
+        if c.cv_prefix:
+            parts.append(self.token_emb(self.constant_velocity_symbols(ego_state)))  # (B, 2, d)
+        return torch.cat(parts, 1)
 
     def constant_velocity_symbols(self, ego_state: torch.Tensor) -> torch.Tensor:
-        """``(B, 2)`` token ids of the quantised DC coefficients (x, y) of keeping the current velocity.
-
-        A constant-velocity plan has constant per-step deltas, so its FAST code is just these two DC
-        symbols (every other coefficient is 0): the current speed, written in the action vocabulary.
-        """
+        """``(B, 2)`` token ids of the quantised DC coefficients (x, y) of keeping the current velocity."""
         t = self.config.interval_s * np.arange(1, self.num_poses + 1)
         vel = ego_state[:, :2].detach().double().cpu().numpy()
         poses = np.zeros((vel.shape[0], self.num_poses, 3))
@@ -96,17 +194,25 @@ class DynVLADecoder(nn.Module):
         ids = [[self.tokenizer.symbol_id(int(v)) for v in row] for row in q]
         return torch.tensor(ids, dtype=torch.long, device=ego_state.device)
 
-    def _memory(self, features: BackboneOutput) -> tuple[torch.Tensor, torch.Tensor]:
+    def _memory(self, features: BackboneOutput) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
         memory = self.feature_proj(features.hidden_states.to(self.token_emb.weight.dtype))
-        return memory, ~features.attention_mask.bool()
+        mask = features.attention_mask.bool()[:, None, None, :]  # True where attended
+        return [layer.cross_attn.kv(memory) for layer in self.layers], mask
 
-    def _logits(self, prefix: torch.Tensor, tokens: torch.Tensor, memory: torch.Tensor,
-                memory_pad: torch.Tensor) -> torch.Tensor:
-        x = torch.cat([prefix, self.token_emb(tokens)], 1)
-        x = x + self.pos_emb(torch.arange(x.shape[1], device=x.device))
-        causal = nn.Transformer.generate_square_subsequent_mask(x.shape[1], device=x.device, dtype=x.dtype)
-        y = self.transformer(x, memory, tgt_mask=causal, tgt_is_causal=True, memory_key_padding_mask=memory_pad)
-        return nn.functional.linear(self.norm(y), self.token_emb.weight, self.lm_bias)
+    @staticmethod
+    def _repeat(memory: tuple, prefix: torch.Tensor, group: int) -> tuple:
+        kv, mask = memory
+        if group == 1:
+            return kv, mask, prefix
+        kv = [tuple(t.repeat_interleave(group, 0) for t in p) for p in kv]
+        return kv, mask.repeat_interleave(group, 0), prefix.repeat_interleave(group, 0)
+
+    def _run(self, x: torch.Tensor, start: int, kv: list, mask: torch.Tensor, caches: list | None = None) -> torch.Tensor:
+        """Logits ``(B, L, V)`` of embedded inputs ``x`` at positions ``start ..``."""
+        x = x + self.pos_emb(torch.arange(start, start + x.shape[1], device=x.device))
+        for i, layer in enumerate(self.layers):
+            x = layer(x, kv[i], mask, None if caches is None else caches[i])
+        return F.linear(self.norm(x), self.token_emb.weight, self.lm_bias)
 
     def target_tokens(self, target: torch.Tensor) -> torch.Tensor:
         """Expert trajectories -> ``(B, L + 1)`` token ids ending in ``<EOA>``, padded with ``<PAD>``."""
@@ -118,6 +224,12 @@ class DynVLADecoder(nn.Module):
             out[i, len(s)] = self.eoa_id
         return out.to(target.device)
 
+    def _allowed(self, remaining: torch.Tensor) -> torch.Tensor:
+        """``(..., V)`` tokens allowed with ``remaining`` coefficients free: fitting action tokens and ``<EOA>``."""
+        allowed = self.is_action & (self.token_len <= remaining[..., None])
+        allowed[..., self.eoa_id] = True
+        return allowed
+
     # --------------------------------------------------------------- the contract
     def loss(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
              command: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -126,41 +238,83 @@ class DynVLADecoder(nn.Module):
         labels = self.target_tokens(target)
         boa = torch.full_like(labels[:, :1], self.boa_id)
         inputs = torch.cat([boa, labels[:, :-1]], 1)  # teacher forcing; inputs under padded labels are ignored
-        memory, pad = self._memory(features)
-        logits = self._logits(self._prefix(history, ego_state, command), inputs, memory, pad)
-        logits = logits[:, _PREFIX:]  # positions <BOA>, a_1, ... predict a_1, ..., <EOA>
-        return nn.functional.cross_entropy(logits.transpose(1, 2), labels, ignore_index=self.pad_id)
+        kv, mask = self._memory(features)
+        x = torch.cat([self._prefix(history, ego_state, command), self.token_emb(inputs)], 1)
+        logits = self._run(x, 0, kv, mask)[:, self.prefix_len:]  # positions <BOA>, a_1, ... predict a_1, ..., <EOA>
+        return F.cross_entropy(logits.transpose(1, 2), labels, ignore_index=self.pad_id)
 
     @torch.no_grad()
-    def generate(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
-                 command: torch.Tensor) -> list[list[int]]:
-        """Constrained greedy decoding: token ids covering exactly ``3 n`` coefficients per sample."""
+    def decode_tokens(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
+                      command: torch.Tensor, group: int = 1, sample: bool = False,
+                      use_cache: bool = True) -> torch.Tensor:
+        """``(B group, L)`` chosen ids: action tokens, then ``<EOA>``, then ``<PAD>`` (greedy, or sampled at
+        temperature 1 from the constrained distribution with torch's global RNG)."""
         self._check(features, history)
-        b = history.shape[0]
-        memory, pad = self._memory(features)
-        prefix = self._prefix(history, ego_state, command)
-        remaining = torch.full((b,), self.config.num_coefficients, dtype=torch.long, device=history.device)
-        tokens = torch.full((b, 1), self.boa_id, dtype=torch.long, device=history.device)
+        kv, mask, prefix = self._repeat(self._memory(features), self._prefix(history, ego_state, command), group)
+        b, device = prefix.shape[0], prefix.device
+        remaining = torch.full((b,), self.config.num_coefficients, dtype=torch.long, device=device)
+        done = torch.zeros(b, dtype=torch.bool, device=device)
+        inputs = torch.full((b, 1), self.boa_id, dtype=torch.long, device=device)
+        caches = [{} for _ in self.layers] if use_cache else None
+        x = torch.cat([prefix, self.token_emb(inputs)], 1)
+        logits = self._run(x, 0, kv, mask, caches)[:, -1].float()
         chosen: list[torch.Tensor] = []
-        is_action = torch.zeros(self.total_vocab, dtype=torch.bool, device=history.device)
-        is_action[: self.pad_id] = True
-        for _ in range(self.max_action_tokens):
-            if not bool(remaining.gt(0).any()):
-                break
-            logits = self._logits(prefix, tokens, memory, pad)[:, -1].float()
-            allowed = is_action[None] & (self.token_len[None] <= remaining[:, None])
-            logits = logits.masked_fill(~allowed, float("-inf"))
-            nxt = logits.argmax(-1)
-            done = remaining.eq(0)
-            nxt = torch.where(done, torch.full_like(nxt, self.eoa_id), nxt)
+        for _ in range(self.max_action_tokens + 1):
+            logits = logits.masked_fill(~self._allowed(remaining), float("-inf"))
+            if sample:
+                nxt = torch.multinomial(torch.softmax(logits, -1), 1)[:, 0]
+            else:
+                nxt = logits.argmax(-1)
+            nxt = torch.where(done, torch.full_like(nxt, self.pad_id), nxt)
             remaining = remaining - torch.where(done, torch.zeros_like(nxt), self.token_len[nxt])
+            done = done | nxt.eq(self.eoa_id)
             chosen.append(nxt)
-            tokens = torch.cat([tokens, nxt[:, None]], 1)
-        seqs = torch.stack(chosen, 1).cpu().tolist() if chosen else [[] for _ in range(b)]
-        return [[t for t in s if t < self.pad_id] for s in seqs]
+            if bool(done.all()):
+                break
+            inputs = torch.cat([inputs, nxt[:, None]], 1)
+            if use_cache:
+                logits = self._run(self.token_emb(nxt[:, None]), self.prefix_len + inputs.shape[1] - 1, kv, mask, caches)
+            else:
+                logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)
+            logits = logits[:, -1].float()
+        return torch.stack(chosen, 1)
+
+    def _to_poses(self, tokens: torch.Tensor, device: torch.device) -> torch.Tensor:
+        seqs = [[t for t in row if t < self.pad_id] for row in tokens.cpu().tolist()]
+        return torch.from_numpy(self.tokenizer.decode(seqs)).to(device=device, dtype=torch.float32)
+
+    def generate(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
+                 command: torch.Tensor, use_cache: bool = True) -> list[list[int]]:
+        """Greedy decoding: the action token ids of each sample, up to its ``<EOA>``."""
+        tokens = self.decode_tokens(features, history, ego_state, command, use_cache=use_cache)
+        return [[t for t in row if t < self.pad_id] for row in tokens.cpu().tolist()]
 
     def predict(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
                 command: torch.Tensor) -> torch.Tensor:
         """``(B, num_poses, 3)`` poses from the decoded tokens (always finite, always the right length)."""
-        poses = self.tokenizer.decode(self.generate(features, history, ego_state, command))
-        return torch.from_numpy(poses).to(device=history.device, dtype=torch.float32)
+        return self._to_poses(self.decode_tokens(features, history, ego_state, command), history.device)
+
+    # --------------------------------------------------------------- RL (GRPO)
+    @torch.no_grad()
+    def rl_sample(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
+                  command: torch.Tensor, group: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """``group`` sampled token sequences per sample (rows of a sample adjacent): ``(poses, tokens)``."""
+        tokens = self.decode_tokens(features, history, ego_state, command, group=group, sample=True)
+        return self._to_poses(tokens, history.device), tokens
+
+    def rl_log_prob(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
+                    command: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
+        """``(N, L)`` log-probabilities of ``tokens`` (``N`` a multiple of B) under the constrained sampling
+        distribution; 0 at ``<PAD>`` positions."""
+        group = tokens.shape[0] // history.shape[0]
+        kv, mask, prefix = self._repeat(self._memory(features), self._prefix(history, ego_state, command), group)
+        inputs = torch.cat([torch.full_like(tokens[:, :1], self.boa_id), tokens[:, :-1]], 1)
+        inputs = inputs.masked_fill(inputs.eq(self.pad_id), self.eoa_id)  # never read: positions after <EOA>
+        logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)[:, self.prefix_len:].float()
+        real = ~tokens.eq(self.pad_id)
+        used = torch.cumsum(torch.where(real, self.token_len[tokens], 0), 1)
+        remaining = self.config.num_coefficients - (used - torch.where(real, self.token_len[tokens], 0))
+        logits = logits.masked_fill(~self._allowed(remaining), float("-inf"))
+        safe = torch.where(real, tokens, torch.full_like(tokens, self.eoa_id))
+        logp = torch.log_softmax(logits, -1).gather(-1, safe[..., None])[..., 0]
+        return torch.where(real, logp, torch.zeros_like(logp))

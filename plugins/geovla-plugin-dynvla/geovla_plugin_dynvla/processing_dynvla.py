@@ -1,21 +1,25 @@
-"""FAST-style action tokenizer: trajectories <-> discrete action tokens.
+"""FAST action tokenizer (Pertsch et al.; DynVLA uses it with scale 10 and 2048 BPE tokens).
 
-Pipeline (Pertsch et al., FAST; DynVLA uses it with scale 10 and 2048 BPE tokens):
+Pipeline, as FAST specifies it:
 
-1. poses ``(n, 3)`` -> per-step deltas ``(dx, dy, dheading)`` in the ego frame, divided by
-   ``action_units`` (so one unit is 1 m, 1 m and 0.1 rad by default);
-2. a type-II orthonormal DCT over the ``n`` steps of each dimension;
-3. ``round(coefficient * dct_scale)``, clipped to ``[-max_coefficient, max_coefficient]``;
-4. the integer matrix flattened low frequency first (frequency-major, dimensions interleaved), each
-   integer written as one character, and a byte-pair-encoding vocabulary (Hugging Face ``tokenizers``)
-   merges frequent runs.
+1. poses ``(n, 3)`` -> per-step deltas ``(dx, dy, dheading)`` in the ego frame, heading deltas wrapped
+   to ``(-pi, pi]``;
+2. quantile normalisation: each dimension mapped so that its 1st and 99th percentile *on the training
+   data* become -1 and 1 (``normalization="quantile"``; ``"units"`` divides by fixed ``action_units``
+   instead, geovla's former scheme);
+3. a type-II orthonormal DCT over the ``n`` steps of each dimension;
+4. ``round(coefficient * dct_scale)``, clipped to ``[-max_coefficient, max_coefficient]`` (a safety bound:
+   values far outside the training quantiles);
+5. the integer matrix flattened low frequency first (frequency-major, dimensions interleaved), trailing
+   zeros dropped (the high frequencies a smooth plan lacks), each integer written as one character, and
+   optionally (``bpe=True``) byte-pair merges (Hugging Face ``tokenizers``) fitted on the training split.
 
-The BPE alphabet holds every quantised value, so any trajectory is encodable and any sequence of
-tokens whose characters add up to ``3 n`` decodes to a finite trajectory; that is what constrained
-decoding relies on (:meth:`FASTActionTokenizer.token_lengths`).
+A token sequence ends in ``<EOA>``; coefficients after it are zero. The base alphabet holds every
+quantised value, so any trajectory is encodable and any token sequence covering at most ``3 n``
+coefficients decodes to a finite trajectory: constrained decoding relies on that (:meth:`token_lengths`).
 
-We train the BPE merges on a seeded synthetic corpus of kinematically plausible trajectories (speed,
-acceleration and yaw rate sampled, a unicycle rolled out), so a planner can be built before it sees data.
+Until :meth:`FASTActionTokenizer.fit` sees training data (stage 2 calls the decoder's ``fit_to_targets``),
+the statistics and merges come from a seeded synthetic corpus of kinematically plausible trajectories.
 """
 
 from __future__ import annotations
@@ -31,16 +35,75 @@ from geovla_core import ValidationError
 from .configuration_dynvla import DynVLAConfig
 
 _BASE_CODEPOINT = 0x4E00  # printable, no whitespace: one character per quantised value
+_MIN_RANGE = 1e-3  # a dimension whose quantiles coincide (e.g. no turning in the data) still normalises
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles to ``(-pi, pi]``."""
+    return np.pi - np.mod(np.pi - a, 2 * np.pi)
+
+
+def pose_deltas(poses: np.ndarray) -> np.ndarray:
+    """``(B, n, 3)`` poses -> per-step deltas from the origin, heading deltas wrapped."""
+    deltas = np.diff(poses, axis=1, prepend=np.zeros((poses.shape[0], 1, 3)))
+    deltas[..., 2] = wrap_angle(deltas[..., 2])
+    return deltas
+
+
+def fit_quantiles(poses: np.ndarray, low: float = 0.01, high: float = 0.99) -> list[list[float]]:
+    """Per-dimension ``[q_low, q_high]`` of the deltas of ``(B, n, 3)`` training trajectories."""
+    d = pose_deltas(np.asarray(poses, dtype=np.float64)).reshape(-1, 3)
+    return [[float(np.quantile(d[:, j], low)), float(np.quantile(d[:, j], high))] for j in range(3)]
 
 
 class FASTActionTokenizer:
-    def __init__(self, config: DynVLAConfig, tokenizer: Tokenizer | None = None) -> None:
+    def __init__(self, config: DynVLAConfig, tokenizer: Tokenizer | None = None,
+                 quantiles: list[list[float]] | None = None) -> None:
         self.config = config
         self.n = config.num_poses
-        self.units = np.asarray(config.action_units, dtype=np.float64)
         self.clip = config.max_coefficient
-        self.tokenizer = tokenizer if tokenizer is not None else self._train(synthetic_trajectories(config))
+        corpus = None
+        if quantiles is None:
+            quantiles = config.action_quantiles
+        if quantiles is None and config.normalization == "quantile":
+            corpus = synthetic_trajectories(config)
+            quantiles = fit_quantiles(corpus)
+        self.quantiles = quantiles
+        self._set_scale()
+        if tokenizer is None:
+            corpus = synthetic_trajectories(config) if corpus is None else corpus
+            tokenizer = self._train(corpus)
+        self.tokenizer = tokenizer
+        self._index()
+
+    @classmethod
+    def fit(cls, config: DynVLAConfig, trajectories: np.ndarray) -> FASTActionTokenizer:
+        """Quantiles and BPE merges fitted on ``(B, n, 3)`` training trajectories."""
+        trajectories = np.asarray(trajectories, dtype=np.float64)
+        if trajectories.ndim != 3 or trajectories.shape[1:] != (config.num_poses, 3) or len(trajectories) == 0:
+            raise ValidationError(f"FAST tokenizer fit expects trajectories (B, {config.num_poses}, 3), "
+                                  f"got {trajectories.shape}")
+        quantiles = fit_quantiles(trajectories) if config.normalization == "quantile" else None
+        out = cls.__new__(cls)
+        out.config, out.n, out.clip, out.quantiles = config, config.num_poses, config.max_coefficient, quantiles
+        out._set_scale()
+        out.tokenizer = out._train(trajectories)
+        out._index()
+        return out
+
+    def _set_scale(self) -> None:
+        if self.config.normalization == "quantile":
+            q = np.asarray(self.quantiles, dtype=np.float64)
+            self.center = (q[:, 0] + q[:, 1]) / 2
+            self.half_range = np.maximum((q[:, 1] - q[:, 0]) / 2, _MIN_RANGE)
+        else:
+            self.center = np.zeros(3)
+            self.half_range = np.asarray(self.config.action_units, dtype=np.float64)
+
+    def _index(self) -> None:
         vocab = self.tokenizer.get_vocab()
+        if len(vocab) > self.config.vocab_size:
+            raise ValidationError(f"FAST tokenizer has {len(vocab)} tokens, more than vocab_size {self.config.vocab_size}")
         self._lengths = np.zeros(len(vocab), dtype=np.int64)
         for token, idx in vocab.items():
             self._lengths[idx] = len(token)
@@ -48,6 +111,12 @@ class FASTActionTokenizer:
             raise ValidationError("FAST tokenizer vocabulary has an empty token")
 
     # ---------------------------------------------------------------- numeric part
+    def normalize(self, deltas: np.ndarray) -> np.ndarray:
+        return (deltas - self.center) / self.half_range
+
+    def denormalize(self, values: np.ndarray) -> np.ndarray:
+        return values * self.half_range + self.center
+
     def to_coefficients(self, poses: np.ndarray) -> np.ndarray:
         """``(B, n, 3)`` poses -> ``(B, 3 n)`` quantised, clipped integers in frequency-major order."""
         poses = np.asarray(poses, dtype=np.float64)
@@ -55,19 +124,20 @@ class FASTActionTokenizer:
             raise ValidationError(f"FAST tokenizer expects trajectories of shape (B, {self.n}, 3), got {poses.shape}")
         if not np.isfinite(poses).all():
             raise ValidationError("FAST tokenizer got a non-finite trajectory")
-        deltas = np.diff(poses, axis=1, prepend=np.zeros((poses.shape[0], 1, 3))) / self.units
-        coef = dct(deltas, type=2, norm="ortho", axis=1)
+        coef = dct(self.normalize(pose_deltas(poses)), type=2, norm="ortho", axis=1)
         q = np.clip(np.rint(coef * self.config.dct_scale), -self.clip, self.clip).astype(np.int64)
         return q.reshape(q.shape[0], -1)
 
     def from_coefficients(self, q: np.ndarray) -> np.ndarray:
         """Inverse of :meth:`to_coefficients`: ``(B, 3 n)`` integers -> ``(B, n, 3)`` poses."""
         q = np.asarray(q, dtype=np.float64).reshape(-1, self.n, 3)
-        deltas = idct(q / self.config.dct_scale, type=2, norm="ortho", axis=1) * self.units
+        deltas = self.denormalize(idct(q / self.config.dct_scale, type=2, norm="ortho", axis=1))
         return np.cumsum(deltas, axis=1)
 
     # ----------------------------------------------------------------- text part
     def _chars(self, row: np.ndarray) -> str:
+        nz = np.flatnonzero(row)
+        row = row[: nz[-1] + 1] if len(nz) else row[:0]  # trailing zeros are implied by <EOA>
         return "".join(chr(_BASE_CODEPOINT + int(v) + self.clip) for v in row)
 
     def symbol_id(self, value: int) -> int:
@@ -79,13 +149,15 @@ class FASTActionTokenizer:
         return [chr(_BASE_CODEPOINT + i) for i in range(2 * self.clip + 1)]
 
     def _train(self, trajectories: np.ndarray) -> Tokenizer:
+        alphabet = self.alphabet()
+        if not self.config.bpe:  # one token per quantised value
+            return Tokenizer(models.BPE(vocab={c: i for i, c in enumerate(alphabet)}, merges=[]))
         tok = Tokenizer(models.BPE())
-        trainer = trainers.BpeTrainer(
-            vocab_size=self.config.vocab_size, initial_alphabet=self.alphabet(), special_tokens=[],
-            show_progress=False, limit_alphabet=2 * self.clip + 1,
-        )
-        tok.train_from_iterator((self._chars(r) for r in self.to_coefficients(trajectories)), trainer=trainer)
-        missing = [c for c in self.alphabet() if tok.token_to_id(c) is None]
+        trainer = trainers.BpeTrainer(vocab_size=self.config.vocab_size, initial_alphabet=alphabet, special_tokens=[],
+                                      show_progress=False, limit_alphabet=len(alphabet))
+        tok.train_from_iterator((s for s in (self._chars(r) for r in self.to_coefficients(trajectories)) if s),
+                                trainer=trainer)
+        missing = [c for c in alphabet if tok.token_to_id(c) is None]
         if missing:
             raise ValidationError(f"BPE vocabulary lacks {len(missing)} base symbols; raise vocab_size")
         return tok
@@ -99,19 +171,19 @@ class FASTActionTokenizer:
         return self._lengths.copy()
 
     def encode(self, poses: np.ndarray) -> list[list[int]]:
-        """``(B, n, 3)`` trajectories -> one list of BPE token ids each."""
+        """``(B, n, 3)`` trajectories -> one list of token ids each (``<EOA>`` not included)."""
         strings = [self._chars(r) for r in self.to_coefficients(poses)]
-        return [e.ids for e in self.tokenizer.encode_batch(strings)]
+        return [e.ids if s else [] for s, e in zip(strings, self.tokenizer.encode_batch(strings))]
 
     def decode(self, ids: list[list[int]] | np.ndarray) -> np.ndarray:
-        """Token ids (each sequence covering exactly ``3 n`` coefficients) -> ``(B, n, 3)`` poses."""
-        rows = []
+        """Token ids (each sequence covering at most ``3 n`` coefficients, the rest zero) -> ``(B, n, 3)`` poses."""
+        rows = np.zeros((len(ids), 3 * self.n), dtype=np.int64)
         for i, seq in enumerate(ids):
             text = "".join(self.tokenizer.id_to_token(int(t)) for t in seq)
-            if len(text) != 3 * self.n:
-                raise ValidationError(f"token sequence {i} covers {len(text)} coefficients, expected {3 * self.n}")
-            rows.append([ord(c) - _BASE_CODEPOINT - self.clip for c in text])
-        return self.from_coefficients(np.asarray(rows, dtype=np.int64))
+            if len(text) > 3 * self.n:
+                raise ValidationError(f"token sequence {i} covers {len(text)} coefficients, at most {3 * self.n} allowed")
+            rows[i, : len(text)] = [ord(c) - _BASE_CODEPOINT - self.clip for c in text]
+        return self.from_coefficients(rows)
 
     # ------------------------------------------------------------------ files
     def save(self, path: str | Path) -> None:

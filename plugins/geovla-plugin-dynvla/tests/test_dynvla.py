@@ -29,9 +29,9 @@ def test_fast_tokenizer_reconstruction_error_is_small_and_compresses():
     rec = tok.decode(ids)
     pos_err = np.linalg.norm(rec[..., :2] - held_out[..., :2], axis=-1)
     head_err = np.abs(rec[..., 2] - held_out[..., 2])
-    # quantisation step 0.1 m (0.01 rad) in DCT space; accumulated over 8 deltas
-    assert pos_err.mean() < 0.1 and pos_err.max() < 0.4, (pos_err.mean(), pos_err.max())
-    assert head_err.mean() < 0.01 and head_err.max() < 0.04
+    # scale 10 on quantile-normalised deltas: a step of 1/10 of half the 1-99 % range, accumulated over 8 deltas
+    assert pos_err.mean() < 0.5 and pos_err.max() < 1.5, (pos_err.mean(), pos_err.max())
+    assert head_err.mean() < 0.05 and head_err.max() < 0.15, (head_err.mean(), head_err.max())
     assert np.mean([len(s) for s in ids]) < 0.5 * config.num_coefficients  # BPE merges actually compress
 
 
@@ -40,7 +40,7 @@ def test_tokenizer_rejects_bad_shapes():
     with pytest.raises(Exception, match="shape"):
         tok.encode(np.zeros((2, 5, 3)))
     with pytest.raises(Exception, match="covers"):
-        tok.decode([[0]])
+        tok.decode([[int(tok.token_lengths().argmax())] * 25])
 
 
 def test_config_errors_name_the_field(backbone):
