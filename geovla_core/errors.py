@@ -41,3 +41,8 @@ class DatasetError(GeovlaError):
 
 class ConfigError(GeovlaError):
     """A configuration file or override is invalid."""
+
+
+class OutputError(GeovlaError):
+    """An output location cannot be written: it exists without --overwrite, holds other files, or is not
+    a folder."""

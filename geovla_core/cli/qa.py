@@ -49,15 +49,16 @@ def run_build(args: argparse.Namespace) -> int:
         raise ConfigError(f"--n must be positive, got {args.n}")
     from pathlib import Path
 
-    from ..qa.records import RECORDS_FILE
+    from ..atomic import prepare_target
+    from ..qa.build import OWNED
 
-    if (Path(args.out) / RECORDS_FILE).exists() and not args.overwrite:
-        raise ConfigError(f"{args.out}: already holds a Geo-QA dataset (pass --overwrite to replace it)")
+    prepare_target(Path(args.out), overwrite=args.overwrite, owned=OWNED, what="Geo-QA dataset")  # fail fast
     split = None if args.split == "all" else args.split
     scenes = scenes_from_dataset(args.scenes, split=split, limit=args.limit_scenes,
                                  progress=lambda it: tqdm(it, desc="scenes", unit="scene"))
     names = [n.strip() for n in args.generators.split(",") if n.strip()] if args.generators else None
-    result = build_dataset(scenes, args.out, args.n, kind=args.kind, seed=args.seed, generators=names, progress=tqdm)
+    result = build_dataset(scenes, args.out, args.n, kind=args.kind, seed=args.seed, generators=names, progress=tqdm,
+                           overwrite=args.overwrite)
     counts = ", ".join(f"{c} {k}" for c, k in result.counts.items())
     print(f"wrote {len(result.records)} {args.kind} Geo-QA records ({counts}) and {result.images} images to {result.out}")
     return 0

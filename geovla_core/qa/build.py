@@ -3,6 +3,10 @@
     OUT/geo_qa.jsonl              one record a line (paper appendix B)
     OUT/map_qa_images/<token>.jpg the scene's front image (one file per scene, shared by its samples)
     OUT/build_info.json           kind, seed, requested size, generators, counts per category
+
+The directory is built in a temporary sibling and renamed into place at the end
+(:mod:`geovla_core.atomic`): a failed build leaves nothing (no partial ``map_qa_images/``), and
+``overwrite`` replaces an earlier dataset completely.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from typing import Any, Callable, Sequence
 
 from PIL import Image
 
+from ..atomic import AtomicDir, prepare_target
 from ..errors import DatasetError
 from .categories import ID_PREFIX, builtin_categories
 from .records import IMAGE_DIR, RECORDS_FILE, QARecord, write_records
@@ -24,6 +29,8 @@ from .scene import QAScene
 __all__ = ["BuildResult", "select_generators", "build_records", "build_dataset"]
 
 JPEG_QUALITY = 92
+BUILD_INFO = "build_info.json"
+OWNED = (RECORDS_FILE, IMAGE_DIR, BUILD_INFO)  # what marks a directory as a Geo-QA dataset of ours
 
 
 @dataclass(frozen=True)
@@ -89,16 +96,26 @@ def build_dataset(
     seed: int = 0,
     generators: Sequence[str] | None = None,
     progress: Callable[..., Any] | None = None,
+    overwrite: bool = False,
 ) -> BuildResult:
     """Sample ``n`` balanced Geo-QA records from ``scenes``, write them and their images under ``out``.
 
-    ``progress`` is a tqdm-like factory (``progress(total=..., desc=...)``) or None for silence.
+    ``progress`` is a tqdm-like factory (``progress(total=..., desc=...)``) or None for silence;
+    ``overwrite`` replaces an earlier Geo-QA dataset in ``out`` (else that is an error).
     """
     builtin_categories(kind)  # validates kind
     out = Path(out)
+    prepare_target(out, overwrite=overwrite, owned=OWNED, what="Geo-QA dataset")
     groups = select_generators(kind, generators)
     samples = balanced_samples(scenes, groups, n, seed, progress=progress)
     records = build_records(samples, kind)
+    with AtomicDir(out, overwrite=overwrite, owned=OWNED, what="Geo-QA dataset") as tmp:
+        counts = _write(tmp.path, samples, records, groups, progress,
+                        {"kind": kind, "seed": seed, "n": n, "scenes": len(scenes)})
+    return BuildResult(out, records, counts, len({s.scene.token for s in samples}))
+
+
+def _write(out: Path, samples, records, groups, progress, info: dict) -> dict[str, int]:
     image_dir = out / IMAGE_DIR
     image_dir.mkdir(parents=True, exist_ok=True)
     by_token = {s.scene.token: s.scene for s in samples}
@@ -111,7 +128,7 @@ def build_dataset(
         bar.close()
     write_records(out / RECORDS_FILE, records)
     counts = {c: sum(1 for r in records if r.category == c) for c in groups}
-    info = {"kind": kind, "seed": seed, "n": n, "scenes": len(scenes), "images": len(by_token),
+    info = {**info, "images": len(by_token),
             "generators": {c: [name for name, _ in g] for c, g in groups.items()}, "counts": counts}
-    (out / "build_info.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
-    return BuildResult(out, records, counts, len(by_token))
+    (out / BUILD_INFO).write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+    return counts

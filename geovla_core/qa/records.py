@@ -174,7 +174,10 @@ def _check_conversations(conv: Any, where: str) -> tuple[str, str]:
 
 def resolve_records_path(path: str | Path) -> tuple[Path, Path]:
     """``(jsonl_file, dataset_root)`` for a dataset directory or a JSONL file inside its root."""
+    from ..atomic import check_complete
+
     p = Path(path)
+    check_complete(p if p.is_dir() else p.parent, "Geo-QA dataset")
     if p.is_dir():
         candidate = p / RECORDS_FILE
         if not candidate.is_file():

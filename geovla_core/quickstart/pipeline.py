@@ -13,13 +13,14 @@ public function of its layer and the registries, never a plugin directly.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from ..atomic import atomic_write_text
 from ..errors import ConfigError
+from ..jsonout import dumps
 from ..plugins import get_registry
 from .report import REFERENCE, Row, format_rows, paired_difference
 
@@ -117,7 +118,8 @@ def build_geoqa(cfg: Any, scenes_dir: Path, out: Path) -> Any:
     from ..qa.sources import scenes_from_dataset
 
     qa_scenes = scenes_from_dataset(scenes_dir, split="train")
-    build_dataset(qa_scenes, out, int(cfg.qa.n), kind=str(cfg.qa.kind), seed=int(cfg.seed), progress=tqdm)
+    build_dataset(qa_scenes, out, int(cfg.qa.n), kind=str(cfg.qa.kind), seed=int(cfg.seed), progress=tqdm,
+                  overwrite=True)
     return GeoQADataset(out)
 
 
@@ -175,6 +177,8 @@ def run_quickstart(cfg: Any, log: Callable[[str], None] = print) -> QuickstartRe
 
     out = Path(str(cfg.output_dir)).resolve()
     out.mkdir(parents=True, exist_ok=True)
+    for stale in ("results.json", "table.txt"):  # results.json marks a finished run: written last
+        (out / stale).unlink(missing_ok=True)
     clock = _Clock(log)
 
     scenes_dir = out / "scenes"
@@ -251,15 +255,15 @@ def run_quickstart(cfg: Any, log: Callable[[str], None] = print) -> QuickstartRe
                                                       int(cfg.eval.figures)))
     result = QuickstartResult(rows, out, clock.timings, stage1_info, figures, len(eval_idx), same_rows,
                               len(same_eval.indices) if same_eval is not None else 0)
-    (out / "results.json").write_text(json.dumps({
+    text = result.table() + "\n"
+    if same_rows:
+        text = (f"New scenes on the training maps ({result.same_map_scenes}):\n{result.same_map_table()}\n\n"
+                f"Maps held out of training ({result.eval_scenes} scenes):\n{text}")
+    atomic_write_text(out / "table.txt", text)
+    atomic_write_text(out / "results.json", dumps({
         "rows": _json_rows(rows), "same_map_rows": _json_rows(same_rows),
         "timings_s": clock.timings, "stage1": stage1_info, "eval_scenes": len(eval_idx),
         "same_map_eval_scenes": result.same_map_scenes,
         "figures": [str(p) for p in figures],
     }, indent=2, default=float) + "\n")
-    text = result.table() + "\n"
-    if same_rows:
-        text = (f"New scenes on the training maps ({result.same_map_scenes}):\n{result.same_map_table()}\n\n"
-                f"Maps held out of training ({result.eval_scenes} scenes):\n{text}")
-    (out / "table.txt").write_text(text)
     return result

@@ -37,7 +37,10 @@ class FeatureCache:
     """Read side: ``cache.get(indices) -> BackboneOutput`` (float32, right-padded), ``cache.nbytes``."""
 
     def __init__(self, directory: str | os.PathLike) -> None:
+        from ..atomic import check_complete
+
         self.root = Path(directory)
+        check_complete(self.root, "feature cache")
         meta_path = self.root / META
         if not meta_path.is_file():
             raise DatasetError(f"{self.root}: not a feature cache (no {META})")
@@ -89,10 +92,19 @@ class FeatureCache:
 def build_feature_cache(directory: str | os.PathLike, batches: Iterable[tuple[Sequence[int], BackboneOutput]],
                         num_samples: int, hidden_size: int, key: str,
                         on_batch: Callable[[int], None] | None = None) -> FeatureCache:
-    """Write the cache from ``(indices, features)`` batches covering samples ``0..num_samples-1`` in order."""
-    root = Path(directory)
-    root.mkdir(parents=True, exist_ok=True)
-    (root / META).unlink(missing_ok=True)  # an interrupted build leaves no valid cache behind
+    """Write the cache from ``(indices, features)`` batches covering samples ``0..num_samples-1`` in order.
+
+    The cache is built in a temporary sibling and replaces ``directory`` (an earlier cache) only when
+    complete (:mod:`geovla_core.atomic`); an interrupted build leaves the earlier content untouched."""
+    from ..atomic import AtomicDir
+
+    final = Path(directory)
+    with AtomicDir(final, overwrite=True, owned=(FEATURES, OFFSETS, META), what="feature cache") as out:
+        _write_cache(out.path, batches, num_samples, hidden_size, key, on_batch)
+    return FeatureCache(final)
+
+
+def _write_cache(root: Path, batches, num_samples: int, hidden_size: int, key: str, on_batch) -> None:
     offsets = [0]
     expected = 0
     with open(root / FEATURES, "wb") as fh:
@@ -121,10 +133,7 @@ def build_feature_cache(directory: str | os.PathLike, batches: Iterable[tuple[Se
     np.save(root / OFFSETS, np.asarray(offsets, dtype=np.int64))
     meta = {"format_version": FORMAT_VERSION, "num_samples": num_samples, "hidden_size": hidden_size,
             "total_tokens": offsets[-1], "dtype": "float16", "key": key}
-    tmp = root / (META + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=2))
-    os.replace(tmp, root / META)
-    return FeatureCache(root)
+    (root / META).write_text(json.dumps(meta, indent=2))
 
 
 def open_if_valid(directory: str | os.PathLike, key: str) -> FeatureCache | None:

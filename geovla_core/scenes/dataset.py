@@ -49,17 +49,24 @@ class SceneSample:
 
 
 class DatasetWriter:
-    """Writes scenes (with images) into a new dataset directory; :meth:`close` writes the manifest."""
+    """Writes scenes (with images) into a new dataset directory; :meth:`close` writes the manifest.
+
+    The dataset is built in a temporary sibling of ``root`` and renamed into place by :meth:`close`
+    (see :mod:`geovla_core.atomic`): an error or Ctrl-C inside the ``with`` block leaves no dataset (or
+    the old one, untouched); ``overwrite`` replaces an earlier dataset completely."""
 
     def __init__(self, root: str | Path, camera: CameraConfig, *, overwrite: bool = False,
                  info: Mapping[str, Any] | None = None) -> None:
+        from geovla_core.atomic import AtomicDir
+
         self.root = Path(root)
-        if (self.root / RECORDS).exists() and not overwrite:
-            raise DatasetError(f"{self.root}: already holds a scene dataset (pass overwrite to replace it)")
-        (self.root / IMAGE_DIR).mkdir(parents=True, exist_ok=True)
+        self._out = AtomicDir(self.root, overwrite=overwrite, owned=(MANIFEST, RECORDS, IMAGE_DIR),
+                              what="scene dataset")
+        self._dir = self._out.path
+        (self._dir / IMAGE_DIR).mkdir()
         self.camera = camera
         self.info = dict(info or {})
-        self._fh = open(self.root / RECORDS, "w", encoding="utf-8")
+        self._fh = open(self._dir / RECORDS, "w", encoding="utf-8")
         self._summaries: list[dict[str, str]] = []
         self._tokens: set[str] = set()
 
@@ -72,13 +79,14 @@ class DatasetWriter:
             raise DatasetError(f"scene token {scene.token!r} is not a safe file name")
         self._tokens.add(scene.token)
         rel = f"{IMAGE_DIR}/{scene.token}.png"
-        Image.fromarray(scene.image).save(self.root / rel, compress_level=1)
+        Image.fromarray(scene.image).save(self._dir / rel, compress_level=1)
         self._fh.write(json.dumps(scene.to_record(rel), separators=(",", ":")) + "\n")
         self._summaries.append({"token": scene.token, "split": scene.split, "map": scene.map_ref.name,
                                 "kind": scene.kind, "command": scene.command.name.lower(),
                                 "scenario": scene.scenario})
 
     def close(self) -> dict[str, Any]:
+        """Write the manifest and move the complete dataset into place."""
         self._fh.close()
         s = self._summaries
         count = lambda key: dict(sorted(Counter(r[key] for r in s).items()))  # noqa: E731
@@ -90,14 +98,22 @@ class DatasetWriter:
             **self.info,
             "records": s,
         }
-        (self.root / MANIFEST).write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+        (self._dir / MANIFEST).write_text(json.dumps(manifest, indent=1), encoding="utf-8")
+        self._out.commit()
         return manifest
+
+    def abort(self) -> None:
+        """Drop everything written so far (the target keeps its earlier content, if any)."""
+        self._fh.close()
+        self._out.abort()
 
     def __enter__(self) -> "DatasetWriter":
         return self
 
-    def __exit__(self, *exc) -> None:
-        if not self._fh.closed:
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self.abort()  # an interrupted build must never look like a complete, smaller dataset
+        elif not self._out.done:
             self.close()
 
 
@@ -177,7 +193,10 @@ class SceneDataset:
     """
 
     def __init__(self, root: str | Path, split: str | None = None, *, load_images: bool = True) -> None:
+        from geovla_core.atomic import check_complete
+
         self.root = Path(root)
+        check_complete(self.root, "scene dataset")
         mpath = self.root / MANIFEST
         if not mpath.is_file():
             raise DatasetError(f"{self.root}: not a scene dataset (no {MANIFEST})")

@@ -62,7 +62,9 @@ class OpenLoopResult:
         return "\n".join(lines)
 
     def to_csv(self, path: str | Path) -> None:
-        with open(path, "w", newline="", encoding="utf-8") as f:
+        from ..atomic import atomic_file
+
+        with atomic_file(path, "w", newline="", encoding="utf-8") as f:
             w = csv.writer(f)
             w.writerow(["token", "valid", *[f"l2_{t:g}s" for t in L2_TIMES_S], "collision", "reason"])
             for s in self.scenes:

@@ -81,7 +81,9 @@ class PDMSResult:
     def to_csv(self, path: str | Path) -> None:
         rows = [s.row() for s in self.scenes]
         fields = ["token", "valid", *METRICS, "progress_raw", "reference_progress_raw", "reason"]
-        with open(path, "w", newline="", encoding="utf-8") as f:
+        from ..atomic import atomic_file
+
+        with atomic_file(path, "w", newline="", encoding="utf-8") as f:
             w = csv.DictWriter(f, fieldnames=fields)
             w.writeheader()
             w.writerows(rows)

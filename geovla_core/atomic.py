@@ -1,0 +1,146 @@
+"""Outputs that become readable only when complete: the one mechanism every geovla writer uses.
+
+* :class:`AtomicDir` builds a directory output (scene dataset, Geo-QA dataset, feature cache, results
+  folder) in a hidden temporary sibling ``.NAME.partial-XXXX`` that holds an :data:`INCOMPLETE`
+  marker; :meth:`AtomicDir.commit` removes the marker and renames the sibling into place. An error or
+  Ctrl-C removes the sibling, so the target is either the old content, or the new, complete content.
+* ``overwrite=True`` moves the old content away with one rename before the new one is renamed in, then
+  deletes it: nothing of the old output survives (no stale images beside fewer records). Only a
+  directory that holds one of the writer's own files (``owned``) is replaced; a directory with other
+  files is refused, so ``--out .`` can never delete a user's folder.
+* :func:`atomic_write_text` / :func:`atomic_file` do the same for one file (temporary sibling + rename).
+* Readers call :func:`check_complete`, which refuses a directory still carrying the marker (a
+  build killed with SIGKILL, or a reader pointed at the temporary sibling), naming what is missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import uuid
+from pathlib import Path
+from typing import IO, Iterator, Sequence
+
+from .errors import DatasetError, OutputError
+
+__all__ = ["INCOMPLETE", "AtomicDir", "atomic_dir", "atomic_file", "atomic_write_text", "check_complete",
+           "prepare_target"]
+
+INCOMPLETE = ".geovla-incomplete"
+
+
+def prepare_target(target: str | Path, *, overwrite: bool, owned: Sequence[str], what: str) -> bool:
+    """Check that ``target`` may be written; True when it holds an earlier output that will be replaced.
+
+    Call it before expensive work so a refused target fails fast."""
+    target = Path(target)
+    if not target.exists():
+        return False
+    if not target.is_dir():
+        raise OutputError(f"{target}: exists and is not a directory")
+    entries = [p.name for p in target.iterdir()]
+    if not entries:
+        return False
+    ours = [n for n in entries if n in owned]
+    if not ours:
+        raise OutputError(f"{target}: holds other files ({', '.join(sorted(entries)[:3])}"
+                          f"{', ...' if len(entries) > 3 else ''}), not a {what}; choose a new or empty directory")
+    if not overwrite:
+        raise OutputError(f"{target}: already holds a {what} (pass --overwrite to replace it)")
+    return True
+
+
+class AtomicDir:
+    """A directory output built in a temporary sibling and renamed into place by :meth:`commit`."""
+
+    def __init__(self, target: str | Path, *, overwrite: bool = False, owned: Sequence[str] = (),
+                 what: str = "output") -> None:
+        self.target = Path(target)
+        self.what = what
+        self.replaces = prepare_target(self.target, overwrite=overwrite, owned=owned, what=what)
+        try:
+            self.target.parent.mkdir(parents=True, exist_ok=True)
+            self.path = self.target.parent / f".{self.target.name}.partial-{uuid.uuid4().hex[:8]}"
+            self.path.mkdir()
+            (self.path / INCOMPLETE).write_text(f"an unfinished {what}; it is removed when the build ends\n")
+        except OSError as exc:
+            raise OutputError(f"{self.target}: cannot create the {what} ({exc.strerror or exc})") from None
+        self.done = False
+
+    def commit(self) -> Path:
+        """Mark complete and move into place (replacing an earlier output atomically); returns the target."""
+        if self.done:
+            return self.target
+        (self.path / INCOMPLETE).unlink()
+        old = None
+        if self.target.exists():
+            if self.target.is_dir() and not any(self.target.iterdir()):
+                self.target.rmdir()
+            else:
+                old = self.target.parent / f".{self.target.name}.old-{uuid.uuid4().hex[:8]}"
+                os.replace(self.target, old)
+        try:
+            os.replace(self.path, self.target)
+        except BaseException:
+            if old is not None:
+                os.replace(old, self.target)
+            raise
+        self.done = True
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return self.target
+
+    def abort(self) -> None:
+        """Remove the temporary sibling (the target is left as it was)."""
+        if not self.done:
+            shutil.rmtree(self.path, ignore_errors=True)
+            self.done = True
+
+    def __enter__(self) -> "AtomicDir":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.abort()
+
+
+@contextlib.contextmanager
+def atomic_dir(target: str | Path, *, overwrite: bool = False, owned: Sequence[str] = (),
+               what: str = "output") -> Iterator[Path]:
+    """``with atomic_dir(out, ...) as tmp:`` write under ``tmp``; it becomes ``out`` when the block ends."""
+    with AtomicDir(target, overwrite=overwrite, owned=owned, what=what) as d:
+        yield d.path
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | Path, mode: str = "w", **kwargs) -> Iterator[IO]:
+    """Open a temporary sibling of ``path``; it replaces ``path`` only when the block ends without error."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.partial-{uuid.uuid4().hex[:8]}")
+    try:
+        fh = open(tmp, mode, **kwargs)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    try:
+        with fh:
+            yield fh
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str, encoding: str = "utf-8") -> None:
+    with atomic_file(path, "w", encoding=encoding) as fh:
+        fh.write(text)
+
+
+def check_complete(root: str | Path, what: str) -> None:
+    """Refuse a directory that an unfinished (interrupted or still running) build left behind."""
+    root = Path(root)
+    if (root / INCOMPLETE).exists():
+        raise DatasetError(f"{root}: incomplete {what} (its build was interrupted or is still running; "
+                           f"rebuild it)")
