@@ -5,11 +5,14 @@ Public API (what plugins may import)::
     from geovla_core import hookimpl, apply, get_registry
     from geovla_core import PlanningInput, EgoState, Command, Trajectory
     from geovla_core import Backbone, BackboneOutput, PromptBuilder, ActionDecoder, Planner, VLAPlanner
-    from geovla_core import hub  # a planner's on-disk format + backbone resolution (save_planner, read_planner, ...)
+    from geovla_core import PretrainedPlanner, DecoderConfig   # subclass these to write a planner plugin
+    from geovla_core import lazy_factory                       # register a factory without importing it
+    from geovla_core import saving     # a planner's local on-disk format (save_planner, read_planner, ...)
+    from geovla_core import resolve_backbone                   # a config's 'backbone' entry to an object
     from geovla_core.io import safe_load, stand_ins, NUMPY_GLOBALS  # allow-listed reading of foreign pickles
 
-Names that need torch (the planner contract, the planner on-disk format in :mod:`geovla_core.hub`,
-the recipe) are imported on first use (PEP 562), so
+Names that need torch (the planner contract, the planner base class, the on-disk format in
+:mod:`geovla_core.saving`, the recipe) are imported on first use (PEP 562), so
 ``import geovla_core`` and commands that need no model (``geovla plugins``, ``geovla map``) stay fast.
 """
 
@@ -29,17 +32,18 @@ from .errors import (
     ValidationError,
 )
 from .hookspecs import hookimpl
-from .plugins import get_plugin_manager, get_registry, register_plugin, unregister_plugin
+from .plugins import get_plugin_manager, get_registry, lazy_factory, register_plugin, unregister_plugin
 from .types import Command, EgoState, PlanningInput, Trajectory, stack_inputs
 from .version import API_VERSION, __version__
 
 __all__ = [
     "API_VERSION", "ActionDecoder", "Backbone", "BackboneOutput", "Command", "ConfigError", "DatasetError",
-    "EgoState", "GeovlaError", "LoraTargets", "MapError", "NavsimPromptBuilder", "Planner", "PlanningInput",
-    "PluginError", "PromptBuilder", "RegistrationError", "Trajectory", "TrajectoryError", "UnknownNameError",
-    "VLAPlanner", "ValidationError", "__version__", "apply", "check_planner", "get_plugin_manager",
-    "get_registry", "hookimpl", "images_to_tensor", "load_decoder_state", "read_planner", "register_plugin",
-    "resolve_backbone", "save_planner", "saved_planner_backbone", "stack_inputs", "unregister_plugin",
+    "DecoderConfig", "EgoState", "GeovlaError", "LoraTargets", "MapError", "NavsimPromptBuilder", "Planner",
+    "PlanningInput", "PluginError", "PretrainedPlanner", "PromptBuilder", "RegistrationError", "Trajectory",
+    "TrajectoryError", "UnknownNameError", "VLAPlanner", "ValidationError", "__version__", "apply",
+    "check_planner", "get_plugin_manager", "get_registry", "hookimpl", "images_to_tensor", "lazy_factory",
+    "load_decoder_state", "read_planner", "register_plugin", "resolve_backbone", "save_planner",
+    "saved_planner_backbone", "stack_inputs", "unregister_plugin",
 ]
 
 
@@ -47,7 +51,8 @@ _PLANNER_NAMES = {
     "ActionDecoder", "Backbone", "BackboneOutput", "LoraTargets", "NavsimPromptBuilder", "Planner",
     "PromptBuilder", "VLAPlanner", "check_planner", "images_to_tensor",
 }
-_HUB_NAMES = {"load_decoder_state", "read_planner", "resolve_backbone", "save_planner", "saved_planner_backbone"}
+_SAVING_NAMES = {"load_decoder_state", "read_planner", "save_planner", "saved_planner_backbone"}
+_PRETRAINED_NAMES = {"DecoderConfig", "PretrainedPlanner"}
 
 
 def __getattr__(name: str) -> Any:
@@ -55,10 +60,11 @@ def __getattr__(name: str) -> Any:
         from . import planner
 
         return getattr(planner, name)
-    if name in _HUB_NAMES:
+    if name in _SAVING_NAMES or name in _PRETRAINED_NAMES or name == "resolve_backbone":
         from importlib import import_module
 
-        return getattr(import_module(".hub", __name__), name)  # not ``from . import hub``: that re-enters here
+        module = "saving" if name in _SAVING_NAMES else "pretrained" if name in _PRETRAINED_NAMES else "backbones"
+        return getattr(import_module(f".{module}", __name__), name)  # not ``from . import x``: that re-enters here
     if name == "apply":
         from .recipe.apply import apply
 

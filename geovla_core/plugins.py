@@ -281,6 +281,48 @@ class GeovlaPluginManager:
         return register
 
 
+class LazyFactory:
+    """A registered factory named by ``"package.module:Attr.path"``, imported on its first call.
+
+    Registering ``lazy_factory("geovla_plugin_dynvla.planner_dynvla:DynVLAPlanner.from_config")`` lets a
+    plugin's hook run (``geovla plugins``, ``geovla --help``) without importing torch or the model code.
+    """
+
+    def __init__(self, target: str, description: str = ""):
+        module, sep, attr = target.partition(":")
+        if not sep or not module or not attr:
+            raise RegistrationError(f"lazy factory {target!r} must look like 'package.module:Attr' or "
+                                    f"'package.module:Class.method'")
+        self.target, self._module, self._attr = target, module, attr
+        self.__doc__ = description or f"imports {target} when first called"
+
+    def resolve(self) -> Callable[..., Any]:
+        """The factory itself (imports its module)."""
+        try:
+            obj: Any = importlib.import_module(self._module)
+        except Exception as exc:
+            raise PluginError(f"factory {self.target}: cannot import {self._module} ({type(exc).__name__}: {exc})") from None
+        for part in self._attr.split("."):
+            try:
+                obj = getattr(obj, part)
+            except AttributeError:
+                raise PluginError(f"factory {self.target}: {self._module} has no attribute {self._attr!r}") from None
+        if not callable(obj):
+            raise PluginError(f"factory {self.target} is not callable")
+        return obj
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.resolve()(*args, **kwargs)
+
+    def __repr__(self) -> str:
+        return f"lazy_factory({self.target!r})"
+
+
+def lazy_factory(target: str, description: str = "") -> LazyFactory:
+    """A factory that imports ``"package.module:Attr"`` when first called (see :class:`LazyFactory`)."""
+    return LazyFactory(target, description)
+
+
 _MANAGER: GeovlaPluginManager | None = None
 
 

@@ -6,7 +6,7 @@ Nothing here is used at run time; ``import geovla_core`` does not import it (it 
 
 - :class:`TinyBackbone`: a pure-torch backbone satisfying the :class:`~geovla_core.Backbone` protocol
   (``encode``, ``pool_vision``, ``pool_text``, ``qa_loss``, ``lora_targets``) that saves and loads itself
-  in the backbone directory format :mod:`geovla_core.hub` reads (``geovla_backbone.json`` + safetensors).
+  in the backbone directory format :mod:`geovla_core.backbones` reads (``geovla_backbone.json`` + safetensors).
 - :func:`planning_dataset`: synthetic ``(PlanningInput, Trajectory)`` pairs whose trajectory a decoder
   can learn from the command and the ego speed (and whose image is tinted by the command).
 - :func:`registered_backbone_family`: registers ``TinyBackbone`` under a family name on the process-wide
@@ -40,7 +40,7 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 from .hookspecs import hookimpl
-from .hub import BACKBONE_FILE
+from .backbones import BACKBONE_FILE
 from .planner import BackboneOutput, LoraTargets
 from .plugins import register_plugin, unregister_plugin
 from .types import Command, EgoState, PlanningInput, Trajectory

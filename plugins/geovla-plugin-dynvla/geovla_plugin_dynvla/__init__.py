@@ -1,9 +1,20 @@
-"""geovla-plugin-dynvla: the DynVLA-style FAST-token planner for geovla."""
+"""geovla-plugin-dynvla: the DynVLA-style FAST-token planner for geovla.
 
-from .configuration_dynvla import DynVLAConfig
-from .modeling_dynvla import DynVLADecoder
-from .planner_dynvla import DynVLAPlanner, build_planner
-from .processing_dynvla import FASTActionTokenizer, synthetic_trajectories
+Names are imported on first use (PEP 562), so loading the plugin (``geovla plugins``) imports no torch.
+"""
 
-__all__ = ["DynVLAConfig", "DynVLADecoder", "DynVLAPlanner", "FASTActionTokenizer", "build_planner",
-           "synthetic_trajectories"]
+from importlib import import_module
+from typing import Any
+
+_WHERE = {
+    "DynVLAConfig": "configuration_dynvla", "DynVLADecoder": "modeling_dynvla", "DynVLAPlanner": "planner_dynvla",
+    "build_planner": "planner_dynvla", "FASTActionTokenizer": "processing_dynvla",
+    "synthetic_trajectories": "processing_dynvla",
+}
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _WHERE:
+        return getattr(import_module(f".{_WHERE[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

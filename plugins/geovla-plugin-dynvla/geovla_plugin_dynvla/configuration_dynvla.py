@@ -1,22 +1,26 @@
 """DynVLA decoder configuration: sizes, the FAST action tokenizer's parameters, validation.
 
-Defaults are tiny (CPU tests); :meth:`DynVLAConfig.original` gives the published sizes (an Emu3-8B-sized
-autoregressive decoder and a 2048-token FAST vocabulary).
+Defaults are tiny (CPU tests); the ``original`` preset gives the published sizes (an Emu3-8B-sized
+autoregressive decoder and a 2048-token FAST vocabulary). ``to_dict``/``from_dict``/presets: the core's
+:class:`~geovla_core.DecoderConfig`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
-from geovla_core import ConfigError
+from geovla_core import ConfigError, DecoderConfig
 
 
 @dataclass
-class DynVLAConfig:
+class DynVLAConfig(DecoderConfig):
     """Everything needed to rebuild the decoder and its tokenizer (saved as JSON next to the weights)."""
+
+    name = "dynvla"
+    # DynVLA's token interface at its published scale (see original())
+    presets = {"original": dict(d_model=4096, num_layers=32, num_heads=32, ffn_dim=14336, ffn_type="swiglu",
+                                vocab_size=2048, normalization="quantile", bpe=True, cv_prefix=False)}
 
     num_poses: int = 8
     interval_s: float = 0.5
@@ -89,25 +93,6 @@ class DynVLAConfig:
         """Symbols per trajectory before BPE: one per pose and dimension."""
         return self.num_poses * 3
 
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["action_units"] = list(self.action_units)
-        if self.action_quantiles is not None:
-            d["action_quantiles"] = [[float(a), float(b)] for a, b in self.action_quantiles]
-        return d
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None, where: str = "dynvla config") -> DynVLAConfig:
-        data = dict(data or {})
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        try:
-            return cls(**data)
-        except TypeError as exc:
-            raise ConfigError(f"{where}: {exc}") from None
-
     @classmethod
     def original(cls, **overrides: Any) -> DynVLAConfig:
         """DynVLA's token interface at its published scale: an Emu3-8B-sized Llama-style decoder (d 4096,
@@ -119,6 +104,4 @@ class DynVLAConfig:
         make stage 2 train (or LoRA) the backbone's language model and so undo that separation; the
         backbone contract also exposes hidden states only, not an LM head to extend with action tokens.
         """
-        sizes = dict(d_model=4096, num_layers=32, num_heads=32, ffn_dim=14336, ffn_type="swiglu", vocab_size=2048,
-                     normalization="quantile", bpe=True, cv_prefix=False)
-        return cls(**{**sizes, **overrides})
+        return cls.from_preset("original", overrides)

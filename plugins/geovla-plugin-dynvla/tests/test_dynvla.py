@@ -48,8 +48,8 @@ def test_config_errors_name_the_field(backbone):
         build_planner({"backbone": backbone, "d_modle": 8})
     with pytest.raises(ConfigError, match="num_heads"):
         build_planner({"backbone": backbone, "d_model": 30, "num_heads": 4})
-    with pytest.raises(ConfigError, match="backbone"):
-        build_planner({})
+    with pytest.raises(ConfigError, match="'preset' must be 'tiny' or 'original'"):
+        build_planner({"backbone": backbone, "preset": "huge"})
 
 
 @pytest.mark.parametrize("bias_to", ["eoa", "pad", "boa", "longest", "random"])
@@ -119,7 +119,7 @@ def test_plugin_registers_the_planner_through_the_hook():
     pm.register(dynvla_plugin, "dynvla")
     assert pm.failures == []
     assert "dynvla" in pm.registry("planner")
-    assert pm.registry("planner").get("dynvla") is build_planner
+    assert pm.registry("planner").get("dynvla").resolve() == build_planner
 
 
 def test_original_sizes_are_accepted_by_config():

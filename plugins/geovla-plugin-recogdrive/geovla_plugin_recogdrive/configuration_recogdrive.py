@@ -1,24 +1,31 @@
 """ReCogDrive decoder configuration: DiT sizes, diffusion schedule, target ranges, validation.
 
-Defaults are tiny (CPU tests); :meth:`ReCogDriveConfig.original` gives the published small planner
-(D 384 = 8 heads x 48, 16 DiT blocks); pass ``d_model=1536`` for the large one.
+Defaults are tiny (CPU tests); the ``original`` preset gives the published small planner
+(D 384 = 8 heads x 48, 16 DiT blocks), ``original-large`` the large one (D 1536). ``to_dict``/``from_dict``/
+presets: the core's :class:`~geovla_core.DecoderConfig`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from geovla_core import ConfigError
+from geovla_core import ConfigError, DecoderConfig
 
 #: ReCogDrive's min-max ranges of the NAVSIM targets (x, y in metres, heading in radians)
 TARGET_RANGES: tuple[tuple[float, float], ...] = ((-1.57, 65.17), (-19.68, 22.32), (-1.67, 1.86))
 
 
 @dataclass
-class ReCogDriveConfig:
+class ReCogDriveConfig(DecoderConfig):
+    name = "recogdrive"
+    # ReCogDrive's planner (make_recogdrive_config): small D 384 = 8 heads x 48, large D 1536 = 32 heads x 48;
+    # 16 DiT blocks, 100/5 DDIM steps, its stochastic sampler, no constant-velocity tokens
+    presets = {
+        "original": dict(d_model=384, num_heads=8, num_layers=16, cv_anchor=False, sampler="stochastic"),
+        "original-large": dict(d_model=1536, num_heads=32, num_layers=16, cv_anchor=False, sampler="stochastic"),
+    }
+
     num_poses: int = 8
     interval_s: float = 0.5
     history_len: int = 4
@@ -30,9 +37,8 @@ class ReCogDriveConfig:
     inference_steps: int = 5
     noise_repeats: int = 1  # (timestep, noise) draws per sample and training step, sharing its context
     sample_seed: int = 0  # initial DDIM noise is drawn from this seed, so inference is deterministic
-    # scale of that initial noise x_T: 1.0 is the standard draw; 0.0 starts DDIM at the prior mean (x_T = 0),
-    # which removes the draw altogether (one fixed draw is arbitrary: other seeds moved a tiny planner's PDMS by
-    # up to 8 points, and x_T = 0 lowered its open-loop L2 in every case measured, see the quickstart config)
+    # scale of the initial noise x_T: 1.0 is the standard DDIM draw; 0.0 starts at the prior mean (x_T = 0)
+    # (docs/experiments/2026-12-15-recogdrive-initial-noise.md)
     initial_noise_scale: float = 1.0
     target_ranges: tuple[tuple[float, float], ...] = TARGET_RANGES
     history_scale: float = 10.0
@@ -84,32 +90,13 @@ class ReCogDriveConfig:
     def swiglu_dim(self) -> int:
         return self.ffn_dim or self.d_model
 
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["target_ranges"] = [list(r) for r in self.target_ranges]
-        return d
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any] | None, where: str = "recogdrive config") -> ReCogDriveConfig:
-        data = dict(data or {})
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        try:
-            return cls(**data)
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f"{where}: {exc}") from None
-
     @classmethod
     def original(cls, size: str = "small", **overrides: Any) -> ReCogDriveConfig:
         """ReCogDrive's planner (``make_recogdrive_config``): ``small`` D 384 = 8 heads x 48, ``large`` D 1536 =
         32 heads x 48; 16 DiT blocks, 100/5 DDIM steps, its stochastic sampler, no constant-velocity tokens."""
-        sizes = {"small": dict(d_model=384, num_heads=8), "large": dict(d_model=1536, num_heads=32)}
-        if size not in sizes:
+        if size not in ("small", "large"):
             raise ConfigError(f"recogdrive original preset size must be 'small' or 'large', got {size!r}")
-        base = dict(**sizes[size], num_layers=16, cv_anchor=False, sampler="stochastic")
-        return cls(**{**base, **overrides})
+        return cls.from_preset("original" if size == "small" else "original-large", overrides)
 
 
 #: ReCogDrive's optimiser for planner training (AdamW 1e-4, wd 1e-4, betas 0.9/0.95, warmup then cosine to

@@ -153,7 +153,7 @@ def test_save_load_round_trip_gives_identical_outputs(backbone, dataset, backbon
 def test_plugin_registers_the_planner_through_the_hook():
     pm = GeovlaPluginManager()
     pm.register(recogdrive_plugin, "recogdrive")
-    assert pm.failures == [] and pm.registry("planner").get("recogdrive") is build_planner
+    assert pm.failures == [] and pm.registry("planner").get("recogdrive").resolve() == build_planner
 
 
 def test_initial_noise_scale_zero_starts_at_the_prior_mean(backbone, dataset):

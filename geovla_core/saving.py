@@ -1,6 +1,8 @@
-"""Backbone resolution and a planner's on-disk format (safetensors weights + JSON config).
+"""A planner's local on-disk format (safetensors weights + JSON config): writing and reading it.
 
-Shared by planner plugins so that each saves and loads the same way. A planner directory::
+Written once for every planner: :class:`geovla_core.PretrainedPlanner` calls these in its
+``save_pretrained`` / ``from_pretrained``; a planner that inherits nothing may call them itself. A
+planner directory::
 
     geovla_planner.json     {"planner": NAME, "format_version": 1, "decoder": {...}, "feature_dim": d_h,
                              "backbone": "backbone" | null}
@@ -8,10 +10,9 @@ Shared by planner plugins so that each saves and loads the same way. A planner d
     backbone/               the backbone's own save_pretrained output (with geovla_backbone.json naming
                             its registered family), when the backbone can save itself
 
-A plugin's ``save_pretrained`` calls :func:`save_planner`; its ``from_pretrained`` calls
-:func:`read_planner`, builds its decoder from ``info["decoder"]``, gets the backbone with
-:func:`saved_planner_backbone` and loads the weights with :func:`load_decoder_state`. Backbones are
-found by family name through ``get_registry("backbone")``; this module knows no backbone itself.
+``save_pretrained`` is :func:`save_planner`; ``from_pretrained`` is :func:`read_planner`, the decoder
+built from ``info["decoder"]``, the backbone from :func:`saved_planner_backbone` (resolved by family
+name through :mod:`geovla_core.backbones`) and the weights loaded by :func:`load_decoder_state`.
 Weights are read with safetensors only (no pickle).
 """
 
@@ -26,55 +27,18 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
+from .backbones import BACKBONE_FILE, resolve_backbone
 from .errors import ConfigError, ValidationError
-from .plugins import get_registry
 from .version import __version__
 
 __all__ = [
-    "BACKBONE_FILE", "FORMAT_VERSION", "PLANNER_FILE", "WEIGHTS_FILE", "load_decoder_state", "read_backbone_family",
-    "read_planner", "resolve_backbone", "save_planner", "saved_planner_backbone",
+    "BACKBONE_FILE", "FORMAT_VERSION", "PLANNER_FILE", "WEIGHTS_FILE", "load_decoder_state", "read_planner",
+    "save_planner", "saved_planner_backbone",
 ]
 
 PLANNER_FILE = "geovla_planner.json"
-BACKBONE_FILE = "geovla_backbone.json"
 WEIGHTS_FILE = "decoder.safetensors"
 FORMAT_VERSION = 1
-
-
-def resolve_backbone(spec: Any, path: str | os.PathLike | None = None,
-                     options: Mapping[str, Any] | None = None) -> Any:
-    """A ready backbone object, a registered family name (with an optional local ``path``), or a saved dir."""
-    if spec is None:
-        raise ConfigError("planner config needs 'backbone': a backbone object, a registered backbone family name "
-                          "(with 'backbone_path' for local weights), or a directory saved by a backbone")
-    if not isinstance(spec, (str, os.PathLike)):
-        missing = [m for m in ("encode", "parameters") if not callable(getattr(spec, m, None))]
-        if missing or not hasattr(spec, "hidden_size"):
-            raise ConfigError(f"'backbone' object {type(spec).__name__} is not a geovla Backbone "
-                              f"(needs hidden_size, encode(), parameters())")
-        return spec
-    family, where = str(spec), path
-    marker = Path(str(spec)) / BACKBONE_FILE
-    if marker.is_file():
-        family, where = read_backbone_family(marker), str(spec)
-    cfg = dict(options or {})
-    if where is not None:
-        if not Path(where).exists():
-            raise ConfigError(f"backbone path {where} does not exist")
-        cfg["pretrained"] = str(where)
-    return get_registry("backbone").get(family)(cfg)
-
-
-def read_backbone_family(marker: Path) -> str:
-    """The registered family named by a backbone's ``geovla_backbone.json``."""
-    try:
-        info = json.loads(marker.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"{marker}: cannot read the backbone marker ({exc})") from None
-    family = info.get("family") or info.get("name") if isinstance(info, dict) else None
-    if not isinstance(family, str):
-        raise ConfigError(f"{marker}: field 'family' (the registered backbone name) is missing")
-    return family
 
 
 def save_planner(directory: str | os.PathLike, name: str, decoder_config: Mapping[str, Any],

@@ -1,4 +1,4 @@
-"""geovla_core.hub: a planner's on-disk format and backbone resolution, with a decoder written only here and
+"""geovla_core.saving (a planner's on-disk format) and geovla_core.backbones (backbone resolution), with a decoder written only here and
 the tiny backbone of geovla_core.testing (registered as a family for the test)."""
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from safetensors import safe_open
 from torch import nn
 
 import geovla_core
-from geovla_core import ConfigError, ValidationError, hub
+from geovla_core import ConfigError, ValidationError, backbones, saving
 from geovla_core.testing import TinyBackbone, registered_backbone_family
 
-FAMILY = "hub-test-backbone"
+FAMILY = "saving-test-backbone"
 
 
 class TinyDecoder(nn.Module):
@@ -36,69 +36,69 @@ def family():
 def saved(tmp_path):
     torch.manual_seed(0)
     backbone, decoder = TinyBackbone(8, vocab=16, family=FAMILY), TinyDecoder(8)
-    out = hub.save_planner(tmp_path / "p", "toy", {"width": 5}, decoder, backbone,
+    out = saving.save_planner(tmp_path / "p", "toy", {"width": 5}, decoder, backbone,
                            extra_files={"notes.txt": b"extra"})
     return out, backbone, decoder
 
 
 def test_round_trip_through_the_registry(saved, family):
     out, backbone, decoder = saved
-    info, state, backbone_dir = hub.read_planner(out, "toy")
-    assert info["planner"] == "toy" and info["format_version"] == hub.FORMAT_VERSION
+    info, state, backbone_dir = saving.read_planner(out, "toy")
+    assert info["planner"] == "toy" and info["format_version"] == saving.FORMAT_VERSION
     assert info["decoder"] == {"width": 5} and info["feature_dim"] == 8 and info["geovla_core"] == geovla_core.__version__
     assert backbone_dir == out / "backbone" and (out / "notes.txt").read_bytes() == b"extra"
-    assert not (out / (hub.PLANNER_FILE + ".tmp")).exists()
-    again = hub.saved_planner_backbone(out, info, backbone_dir)  # the family named in geovla_backbone.json
+    assert not (out / (saving.PLANNER_FILE + ".tmp")).exists()
+    again = saving.saved_planner_backbone(out, info, backbone_dir)  # the family named in geovla_backbone.json
     assert type(again) is TinyBackbone and again.family == FAMILY and again is not backbone
     for k, v in backbone.state_dict().items():
         assert torch.equal(again.state_dict()[k], v), k
     fresh = TinyDecoder(info["feature_dim"], **info["decoder"])
-    hub.load_decoder_state(fresh, state, str(out / hub.WEIGHTS_FILE))
+    saving.load_decoder_state(fresh, state, str(out / saving.WEIGHTS_FILE))
     x = torch.randn(4, 8)
     torch.testing.assert_close(fresh.net(x), decoder.net(x), rtol=0, atol=0)
     override = TinyBackbone(8)
-    assert hub.saved_planner_backbone(out, info, backbone_dir, override) is override
+    assert saving.saved_planner_backbone(out, info, backbone_dir, override) is override
 
 
 def test_the_names_are_exported_lazily_from_geovla_core():
-    assert geovla_core.save_planner is hub.save_planner and geovla_core.read_planner is hub.read_planner
-    assert geovla_core.resolve_backbone is hub.resolve_backbone
-    assert geovla_core.load_decoder_state is hub.load_decoder_state
-    assert geovla_core.saved_planner_backbone is hub.saved_planner_backbone
-    code = "import sys, geovla_core; print('torch' in sys.modules, 'geovla_core.hub' in sys.modules)"
+    assert geovla_core.save_planner is saving.save_planner and geovla_core.read_planner is saving.read_planner
+    assert geovla_core.resolve_backbone is backbones.resolve_backbone
+    assert geovla_core.load_decoder_state is saving.load_decoder_state
+    assert geovla_core.saved_planner_backbone is saving.saved_planner_backbone
+    code = "import sys, geovla_core; print('torch' in sys.modules, 'geovla_core.saving' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["False", "False"]
 
 
 def test_a_missing_or_garbled_planner_json_is_a_clear_error(saved):
     out, _, _ = saved
-    marker = out / hub.PLANNER_FILE
+    marker = out / saving.PLANNER_FILE
     good = marker.read_text()
     marker.unlink()
     with pytest.raises(ConfigError, match=r"not a saved geovla planner \(no geovla_planner.json\)"):
-        hub.read_planner(out, "toy")
+        saving.read_planner(out, "toy")
     marker.write_text('{"planner": "toy",\n "format_version": 1,,}')
     with pytest.raises(ConfigError, match=r"geovla_planner.json: invalid JSON at line 2"):
-        hub.read_planner(out, "toy")
+        saving.read_planner(out, "toy")
     marker.write_text("[1, 2]")
     with pytest.raises(ConfigError, match="geovla_planner.json: expected a JSON object"):
-        hub.read_planner(out, "toy")
+        saving.read_planner(out, "toy")
     marker.write_text(good)
     with pytest.raises(ConfigError, match="field 'planner' is 'toy', this loader reads 'other'"):
-        hub.read_planner(out, "other")
+        saving.read_planner(out, "other")
     marker.write_text(json.dumps({**json.loads(good), "format_version": 7}))
     with pytest.raises(ConfigError, match="unsupported format_version 7"):
-        hub.read_planner(out, "toy")
+        saving.read_planner(out, "toy")
     info = json.loads(good)
     del info["feature_dim"]
     marker.write_text(json.dumps(info))
     with pytest.raises(ConfigError, match="field 'feature_dim' is missing"):
-        hub.read_planner(out, "toy")
+        saving.read_planner(out, "toy")
 
 
 def test_weights_are_read_with_safetensors_only(saved, monkeypatch):
     out, _, decoder = saved
-    with safe_open(str(out / hub.WEIGHTS_FILE), "pt") as f:  # a real safetensors file
+    with safe_open(str(out / saving.WEIGHTS_FILE), "pt") as f:  # a real safetensors file
         assert set(f.keys()) == set(decoder.state_dict())
 
     def no_pickle(*args, **kwargs):
@@ -106,40 +106,40 @@ def test_weights_are_read_with_safetensors_only(saved, monkeypatch):
 
     monkeypatch.setattr(torch, "load", no_pickle)
     monkeypatch.setattr(pickle, "load", no_pickle)
-    _, state, _ = hub.read_planner(out, "toy")
+    _, state, _ = saving.read_planner(out, "toy")
     assert set(state) == set(decoder.state_dict())
     # a pickled state dict under the weights' name is refused, not unpickled
-    (out / hub.WEIGHTS_FILE).write_bytes(pickle.dumps(decoder.state_dict()))
+    (out / saving.WEIGHTS_FILE).write_bytes(pickle.dumps(decoder.state_dict()))
     with pytest.raises(ConfigError, match="decoder.safetensors: cannot read decoder weights"):
-        hub.read_planner(out, "toy")
-    (out / hub.WEIGHTS_FILE).unlink()
+        saving.read_planner(out, "toy")
+    (out / saving.WEIGHTS_FILE).unlink()
     with pytest.raises(ConfigError, match="decoder.safetensors: cannot read decoder weights"):
-        hub.read_planner(out, "toy")
+        saving.read_planner(out, "toy")
 
 
 def test_mismatched_weights_and_backbones_are_refused(saved, family):
     out, _, _ = saved
-    info, state, backbone_dir = hub.read_planner(out, "toy")
+    info, state, backbone_dir = saving.read_planner(out, "toy")
     with pytest.raises(ValidationError, match=r"decoder.safetensors: decoder weights do not match"):
-        hub.load_decoder_state(nn.Linear(8, 24), state, str(out / hub.WEIGHTS_FILE))
+        saving.load_decoder_state(nn.Linear(8, 24), state, str(out / saving.WEIGHTS_FILE))
     with pytest.raises(ConfigError, match="decoder expects backbone hidden size 8, the backbone has 9"):
-        hub.saved_planner_backbone(out, info, backbone_dir, TinyBackbone(9))
+        saving.saved_planner_backbone(out, info, backbone_dir, TinyBackbone(9))
     with pytest.raises(ConfigError, match="backbone was not saved with the planner"):
-        hub.saved_planner_backbone(out, info, None)
+        saving.saved_planner_backbone(out, info, None)
 
 
 def test_resolve_backbone_errors(tmp_path, family):
     with pytest.raises(ConfigError, match="planner config needs 'backbone'"):
-        hub.resolve_backbone(None)
+        backbones.resolve_backbone(None)
     with pytest.raises(ConfigError, match="'backbone' object int is not a geovla Backbone"):
-        hub.resolve_backbone(3)
+        backbones.resolve_backbone(3)
     with pytest.raises(ConfigError, match="does-not-exist does not exist"):
-        hub.resolve_backbone(family, tmp_path / "does-not-exist")
-    built = hub.resolve_backbone(family, options={"hidden_size": 4})
+        backbones.resolve_backbone(family, tmp_path / "does-not-exist")
+    built = backbones.resolve_backbone(family, options={"hidden_size": 4})
     assert isinstance(built, TinyBackbone) and built.hidden_size == 4
-    (tmp_path / hub.BACKBONE_FILE).write_text('{"hidden_size": 4}')
+    (tmp_path / backbones.BACKBONE_FILE).write_text('{"hidden_size": 4}')
     with pytest.raises(ConfigError, match="geovla_backbone.json: field 'family'"):
-        hub.resolve_backbone(str(tmp_path))
-    (tmp_path / hub.BACKBONE_FILE).write_text("{not json")
+        backbones.resolve_backbone(str(tmp_path))
+    (tmp_path / backbones.BACKBONE_FILE).write_text("{not json")
     with pytest.raises(ConfigError, match="geovla_backbone.json: cannot read the backbone marker"):
-        hub.resolve_backbone(str(tmp_path))
+        backbones.resolve_backbone(str(tmp_path))
