@@ -129,3 +129,26 @@ def geovla_register_qa_generators(register: Register) -> None:
         def geovla_register_qa_generators(register):
             register("boundary", BoundaryQA(), description="distances to the road boundaries")
     """
+
+
+@hookspec
+def geovla_register_scoring_formats(register: Register) -> None:
+    """Register readers of foreign scoring inputs: scene caches (such as NAVSIM metric caches) that
+    ``geovla evaluate --metric-cache PATH`` scores, and prediction files (such as NAVSIM submission pickles)
+    that ``geovla evaluate --predictions FILE`` reads when the file is not geovla's own JSON / JSONL.
+
+    Arguments:
+        register: ``register(name: str, reader, *, description: str = "")``. ``reader`` has
+            ``kind: str`` (``"scenes"`` or ``"predictions"``), ``can_read(path) -> bool`` (cheap: looks at
+            names and magic bytes) and ``load(path)``, returning a list of
+            :class:`geovla_core.scoring.ScoringScene` (``"scenes"``) or ``{token: Trajectory}``
+            (``"predictions"``); bad input raises a :class:`geovla_core.GeovlaError` naming the file.
+
+    Returns: nothing.
+
+    Example::
+
+        @hookimpl
+        def geovla_register_scoring_formats(register):
+            register("navsim-metric-cache", MetricCacheReader(), description="NAVSIM v1.1 metric caches")
+    """

@@ -39,6 +39,7 @@ KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
     "scorer": ("geovla_register_scorers", ("__call__",)),
     "map_source": ("geovla_register_map_sources", ("load", "can_load")),
     "qa_generator": ("geovla_register_qa_generators", ("generate",)),
+    "scoring_format": ("geovla_register_scoring_formats", ("can_read", "load")),
 }
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
 

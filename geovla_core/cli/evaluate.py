@@ -1,9 +1,11 @@
-"""``geovla evaluate --scenes PATH --predictions FILE [--scorer pdms] [--csv out.csv]``.
+"""``geovla evaluate (--scenes PATH | --metric-cache DIR) --predictions FILE [--scorer pdms] [--csv out.csv]``.
 
 Scores predictions (JSON/JSONL keyed by scene token, see ``docs/predictions-format.md``) on scoring scenes
 (a ``navsim-ref-scene/1`` JSONL file, or a scene dataset directory) and prints the paper's table: NC, DAC,
 TTC, C, EP in percent (two decimals) and PDMS (one decimal), with every invalid scene and its reason.
-``--human`` scores the scenes' logged expert trajectories instead of a predictions file.
+``--human`` scores the scenes' logged expert trajectories instead of a predictions file. ``--metric-cache``
+and foreign predictions files (a NAVSIM submission pickle) are read by scoring-format plugins
+(:mod:`geovla_core.scoring.formats`).
 
 A scene without a prediction, or whose prediction cannot be scored, is invalid. By default any invalid
 scene makes the command exit with status 3 after printing the table (the PDMS over the valid scenes,
@@ -22,9 +24,13 @@ INVALID_EXIT = 3  # distinct from 1 (a user error): the scores were computed, bu
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("evaluate", help="score predictions with the PDM score (NAVSIM v1.1) or open-loop L2")
-    p.add_argument("--scenes", required=True, help="scoring scenes: .jsonl(.gz) file or scene dataset directory")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--scenes", help="scoring scenes: .jsonl(.gz) file or scene dataset directory")
+    where.add_argument("--metric-cache", help="a foreign scene cache read by a plugin, e.g. a NAVSIM v1.1 metric "
+                       "cache folder (pip install geovla-adapter-navsim)")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--predictions", help="predictions file (.json or .jsonl) keyed by scene token")
+    src.add_argument("--predictions", help="predictions file (.json or .jsonl) keyed by scene token, or a "
+                     "foreign one a plugin reads (a NAVSIM submission .pkl)")
     src.add_argument("--human", action="store_true", help="score the scenes' logged expert trajectories")
     p.add_argument("--scorer", default="pdms", help="registered scorer name (default: pdms; also: openloop)")
     p.add_argument("--csv", help="write per-scene results to this CSV file")
@@ -39,14 +45,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..plugins import get_registry
-    from ..scoring import ScoringError, load_predictions, load_scenes
+    from ..scoring import ScoringError, load_scenes
+    from ..scoring.formats import load_any_predictions, load_metric_cache
     from ..scoring.from_scene import human_predictions
 
     factory = get_registry("scorer").get(args.scorer)
-    scenes = load_scenes(args.scenes)
+    scenes = load_metric_cache(args.metric_cache) if args.metric_cache else load_scenes(args.scenes)
     if not scenes:
         raise ScoringError(f"{args.scenes}: no scenes")
-    predictions = human_predictions(scenes) if args.human else load_predictions(args.predictions)
+    predictions = human_predictions(scenes) if args.human else load_any_predictions(args.predictions)
     scorer = factory(workers=args.workers, cache_dir=args.cache_dir, progress=len(scenes) > 50)
     result = scorer.score(scenes, predictions)
     from ..jsonout import dumps

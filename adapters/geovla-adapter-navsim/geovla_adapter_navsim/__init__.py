@@ -1,0 +1,1 @@
+"""NAVSIM v1.1 adapter for geovla."""
