@@ -71,7 +71,7 @@ def test_dispatch_through_the_hook(plugin, tmp_path: Path):
     other.mkdir()
     with pytest.raises(ScoringError, match="reads this as a scene cache|recognises this as a scene cache"):
         load_foreign(other, "scenes")
-    pkl = tmp_path / "p.pkl"
+    pkl = tmp_path / "p.preds"
     pkl.write_bytes(b"\x80\x04.")
     with pytest.raises(ScoringError, match=r"broken \(plugin plugin_formats\) failed in can_read: RuntimeError: boom"):
         load_any_predictions(pkl)
