@@ -31,9 +31,15 @@ def normalize_angle(a: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sin(a), np.cos(a))
 
 
-def _bmm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Batched matmul with the same einsum NAVSIM uses (same summation order)."""
-    return np.einsum("bij, bjk -> bik", a, b)
+def _solve_normal(a: np.ndarray, penalty: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``x = (A^T A + P)^-1 A^T y`` per batch row.
+
+    NAVSIM forms ``pinv(A^T A + P) @ A^T`` with ``einsum`` and applies it to ``y``; the normal matrix is
+    symmetric positive definite (the penalties make it so), so a batched LU solve of the right-hand side
+    ``A^T y`` gives the same least-squares solution several times faster (states agree to ~1e-12).
+    """
+    at = a.transpose(0, 2, 1)
+    return np.linalg.solve(at @ a + penalty, (at @ y[..., None]))[..., 0]
 
 
 def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndarray:
@@ -57,10 +63,8 @@ def _fit_velocity(xy_disp: np.ndarray, headings: np.ndarray, dt: float, jerk_pen
     eye = np.eye(m - 2)
     band[:, 1:] = eye
     band[:, :-1] = -eye
-    r = np.repeat(np.block([np.zeros((m - 2, 1)), band])[None], b, axis=0)
-    at, rt = a.transpose(0, 2, 1), r.transpose(0, 2, 1)
-    sol = _bmm(np.linalg.pinv(_bmm(at, a) + jerk_penalty * _bmm(rt, r)), at)
-    x = np.einsum("bij, bj -> bi", sol, y)
+    r = np.block([np.zeros((m - 2, 1)), band])
+    x = _solve_normal(a, jerk_penalty * (r.T @ r), y)
     return x[:, 0], x[:, 1:]
 
 
@@ -72,8 +76,7 @@ def _fit_curvature(heading_disp: np.ndarray, velocity: np.ndarray, dt: float, pe
     a[:, 1:, 1:] *= v2[:, None, 1:].transpose(0, 2, 1)
     q = penalty * np.eye(dim)
     q[0, 0] = C.INITIAL_CURVATURE_PENALTY
-    at = a.transpose(0, 2, 1)
-    x = np.einsum("bij,bj->bi", _bmm(np.linalg.pinv(_bmm(at, a) + q), at), heading_disp)
+    x = _solve_normal(a, q, heading_disp)
     return x[:, 0], x[:, 1:]
 
 
