@@ -18,31 +18,27 @@ import numpy as np
 
 from .scene import ScoringScene
 
-CACHE_VERSION = "pdms-v1.1-geovla-1"
+CACHE_VERSION = "pdms-v1.1-geovla-2"
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
 
 def scene_fingerprint(scene: ScoringScene) -> str:
-    """sha256 over everything in the scene that the reference proposal depends on."""
-    h = hashlib.sha256(CACHE_VERSION.encode())
-
-    def add(*parts) -> None:
-        for p in parts:
-            if isinstance(p, np.ndarray):
-                h.update(np.ascontiguousarray(p, dtype=np.float64).tobytes())
-            else:
-                h.update(repr(p).encode())
-            h.update(b"|")
-
+    """sha256 over everything in the scene that the reference proposal depends on: the scalars, ids and
+    array shapes in one ``repr``, then the float arrays' bytes (a few large updates, not one per field)."""
     e = scene.ego
-    add(scene.token, e.x, e.y, e.heading, e.vx, e.vy, e.ax, e.ay, e.time_us, e.tire_steering_angle,
-        e.tire_steering_rate, e.angular_velocity, e.angular_acceleration, scene.route_lane_ids, scene.centerline,
-        scene.speed_limit_mps)
-    for p in scene.polygons:
-        add(p.id, p.layer, p.exterior, len(p.interiors), *p.interiors)
-    for t in scene.tracks:
-        add(t.token, t.type, t.length, t.width, np.nan_to_num(t.states, nan=1e300))
-    add("ref", scene.reference_trajectory if scene.reference_trajectory is not None else "none")
+    ref = scene.reference_trajectory
+    head = (CACHE_VERSION, scene.token, e.x, e.y, e.heading, e.vx, e.vy, e.ax, e.ay, e.time_us,
+            e.tire_steering_angle, e.tire_steering_rate, e.angular_velocity, e.angular_acceleration,
+            scene.route_lane_ids, scene.centerline.shape, scene.speed_limit_mps,
+            [(p.id, p.layer, p.exterior.shape, [r.shape for r in p.interiors]) for p in scene.polygons],
+            [(t.token, t.type, t.length, t.width, t.states.shape) for t in scene.tracks],
+            None if ref is None else ref.shape)
+    h = hashlib.sha256(repr(head).encode())
+    parts = [scene.centerline] + [r for p in scene.polygons for r in (p.exterior, *p.interiors)]
+    parts += [np.nan_to_num(t.states, nan=1e300) for t in scene.tracks]
+    if ref is not None:
+        parts.append(ref)
+    h.update(np.concatenate([np.ravel(np.asarray(p, dtype=np.float64)) for p in parts]).data)
     return h.hexdigest()
 
 

@@ -35,7 +35,7 @@ class DrivableMap:
     def build(cls, polygons: tuple[MapPolygon, ...] | list[MapPolygon], center_xy: tuple[float, float],
               route_lane_ids: tuple[str, ...] | list[str], radius: float = MAP_RADIUS) -> DrivableMap:
         kept = [p for p in polygons if p.layer != "ROADBLOCK_CONNECTOR"]
-        geoms = np.array([shapely.Polygon(p.exterior, p.interiors or None) for p in kept], dtype=object)
+        geoms = _polygons(kept)
         if len(geoms):
             cx, cy = center_xy
             patch = shapely.box(cx - radius, cy - radius, cx + radius, cy + radius)
@@ -59,6 +59,10 @@ class DrivableMap:
 
     def __post_init__(self) -> None:
         shapely.prepare(self.geometries)
+        n = len(self.geometries)
+        self.bounds = shapely.bounds(self.geometries).reshape(n, 4)  # (n, 4) minx, miny, maxx, maxy
+        self.is_lane, self.is_drivable, self.is_route, self.is_intersection = (
+            _flags(n, idx) for idx in (self.lane_idx, self.drivable_idx, self.on_route_idx, self.intersection_idx))
 
     def points_in_polygons(self, points: np.ndarray) -> np.ndarray:
         """``(..., n_polygons)`` bool: polygon ``j`` contains point ``...`` (boundary excluded)."""
@@ -87,8 +91,105 @@ class DrivableMap:
         areas[..., ONCOMING_TRAFFIC] = center[..., self.on_route_idx].sum(axis=-1) == 0
         return areas, inside
 
+    def candidate_pairs(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(point index, polygon index)`` pairs whose bounding boxes meet: the only pairs where a polygon
+        can contain the point (the exact test is left to the caller, batched over many maps)."""
+        if len(points) == 0 or len(self.geometries) == 0:
+            empty = np.empty(0, dtype=np.int64)
+            return empty, empty
+        x, y = points[:, 0, None], points[:, 1, None]
+        b = self.bounds
+        near = (x >= b[:, 0]) & (x <= b[:, 2]) & (y >= b[:, 1]) & (y <= b[:, 3])
+        return np.nonzero(near)
+
     def in_intersection(self, points: np.ndarray) -> np.ndarray:
         """``(...)`` bool: the point lies strictly inside an INTERSECTION polygon of the map."""
         if len(self.intersection_idx) == 0:
             return np.zeros(points.shape[:-1], dtype=bool)
         return self.points_in_polygons(points)[..., self.intersection_idx].any(axis=-1)
+
+
+def _flags(n: int, idx: np.ndarray) -> np.ndarray:
+    out = np.zeros(n, dtype=bool)
+    out[idx] = True
+    return out
+
+
+# points per ego box in :func:`ego_areas_of_maps`: the five box points (FL, RL, RR, FR, centre), the rear axle
+_POINTS_PER_BOX = 6
+
+
+def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_axle: list[np.ndarray]
+                      ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """:meth:`DrivableMap.ego_areas` and :meth:`DrivableMap.in_intersection` (of the rear axle) for many
+    scenes at once: ``coords[i]`` is ``(B_i, T, 5, 2)`` on ``maps[i]``, ``rear_axle[i]`` ``(B_i, T, 2)``.
+
+    Candidate (point, polygon) pairs come from a bounding-box test per map; the exact point-in-polygon
+    test (``shapely.contains_xy`` on the prepared polygons, boundary excluded, as NAVSIM) runs once over
+    the pairs of all scenes, and the flags are reduced from the hits with ``bincount``.
+    """
+    pts_all, poly_all, box_off, flags = [], [], 0, []
+    lane_l, drv_l, route_l, inter_l = [], [], [], []
+    geoms, poly_off = [], 0
+    shapes = []
+    for m, c, r in zip(maps, coords, rear_axle):
+        boxes = c.shape[:2]
+        pts = np.concatenate([c, r[..., None, :]], axis=-2).reshape(-1, 2)
+        pi, gi = m.candidate_pairs(pts)
+        pts_all.append(pts[pi])
+        poly_all.append(gi + poly_off)
+        flags.append(pi + box_off * _POINTS_PER_BOX)
+        geoms.append(m.geometries)
+        lane_l.append(m.is_lane)
+        drv_l.append(m.is_drivable)
+        route_l.append(m.is_route)
+        inter_l.append(m.is_intersection)
+        poly_off += len(m.geometries)
+        box_off += boxes[0] * boxes[1]
+        shapes.append(boxes)
+    n_boxes = box_off
+    point_idx = np.concatenate(flags) if flags else np.empty(0, dtype=np.int64)
+    poly_idx = np.concatenate(poly_all) if poly_all else np.empty(0, dtype=np.int64)
+    if len(point_idx):
+        xy = np.concatenate(pts_all)
+        hit = shapely.contains_xy(np.concatenate(geoms)[poly_idx], xy[:, 0], xy[:, 1])
+        point_idx, poly_idx = point_idx[hit], poly_idx[hit]
+    is_lane, is_drv, is_route, is_inter = (np.concatenate(v) if v else np.empty(0, dtype=bool)
+                                           for v in (lane_l, drv_l, route_l, inter_l))
+    box, which = point_idx // _POINTS_PER_BOX, point_idx % _POINTS_PER_BOX
+    corner = which < 4
+
+    def any_per_point(mask: np.ndarray) -> np.ndarray:  # (n_boxes, 6): point inside some polygon of ``mask``
+        out = np.zeros(n_boxes * _POINTS_PER_BOX, dtype=bool)
+        out[point_idx[mask]] = True
+        return out.reshape(n_boxes, _POINTS_PER_BOX)
+
+    areas = np.zeros((n_boxes, 3), dtype=bool)
+    # quirk 3: more than one lane polygon holds a corner and none holds all four
+    sel = corner & is_lane[poly_idx]
+    key = box[sel] * max(len(is_lane), 1) + poly_idx[sel]
+    keys, counts = np.unique(key, return_counts=True)
+    key_box = keys // max(len(is_lane), 1)
+    touched = np.bincount(key_box, minlength=n_boxes)
+    full = np.bincount(key_box, weights=counts == 4, minlength=n_boxes) > 0
+    areas[:, MULTIPLE_LANES] = (touched > 1) & ~full
+    areas[:, NON_DRIVABLE_AREA] = any_per_point(corner & is_drv[poly_idx])[:, :4].sum(axis=-1) < 4
+    areas[:, ONCOMING_TRAFFIC] = ~any_per_point((which == CENTER) & is_route[poly_idx])[:, CENTER]
+    in_inter = any_per_point((which == _POINTS_PER_BOX - 1) & is_inter[poly_idx])[:, -1]
+    out_a, out_i, start = [], [], 0
+    for b, t in shapes:
+        out_a.append(areas[start:start + b * t].reshape(b, t, 3))
+        out_i.append(in_inter[start:start + b * t].reshape(b, t))
+        start += b * t
+    return out_a, out_i
+
+
+def _polygons(polys: list[MapPolygon]) -> np.ndarray:
+    """Shapely polygons of many map polygons in two vectorised calls (rings, then polygons of rings)."""
+    rings = [r for p in polys for r in (p.exterior, *p.interiors)]
+    if not rings:
+        return np.empty(0, dtype=object)
+    ring_idx = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    shells = shapely.linearrings(np.concatenate(rings), indices=ring_idx)
+    poly_idx = np.repeat(np.arange(len(polys)), [1 + len(p.interiors) for p in polys])
+    return shapely.polygons(shells, indices=poly_idx)

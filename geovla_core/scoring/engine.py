@@ -14,8 +14,8 @@ import numpy as np
 import shapely
 
 from . import constants as C
-from .drivable import DrivableMap
-from .ego_box import ego_coords, polygons
+from .drivable import DrivableMap, ego_areas_of_maps
+from .ego_box import closed_rings, ego_coords
 from .metrics import (
     comfort_terms,
     drivable_area_compliance,
@@ -24,6 +24,7 @@ from .metrics import (
     raw_progress,
     time_to_collision,
 )
+from .metrics.ttc import projected_rings
 from .observation import Observation
 from .scene import ScoringScene
 from .simulation import simulate
@@ -100,27 +101,51 @@ def evaluate_proposals(prepared: PreparedScene, proposal_states: np.ndarray) -> 
 
 def metrics_of_states(prepared: PreparedScene, states: np.ndarray) -> ProposalMetrics:
     """All sub-metrics of already simulated ``(B, 41, 11)`` states."""
-    coords = ego_coords(states)
-    ego_polys = polygons(coords)
-    areas, _ = prepared.drivable.ego_areas(coords)
-    nc = no_at_fault_collisions(states, coords, ego_polys, areas, prepared.observation)
-    in_inter = prepared.drivable.in_intersection(states[..., :2])
-    ttc = time_to_collision(states, coords, areas, in_inter, prepared.observation)
-    terms = comfort_terms(states)
-    return ProposalMetrics(
-        states=states,
-        nc=nc.scores,
-        dac=drivable_area_compliance(areas),
-        ddc=driving_direction_compliance(coords, areas),
-        ttc=ttc.scores,
-        comfort=terms.all(axis=-1).astype(np.float64),
-        comfort_terms=terms,
-        progress_raw=raw_progress(coords, prepared.centerline),
-        collision_step=nc.first_at_fault_step,
-        ttc_step=ttc.first_step,
-        ego_areas=areas,
-        contacts=nc.contacts,
-    )
+    return metrics_of_scenes([prepared], [states])[0]
+
+
+def metrics_of_scenes(prepared: list[PreparedScene], states: list[np.ndarray]) -> list[ProposalMetrics]:
+    """:func:`metrics_of_states` for many scenes at once (``states[i]`` on ``prepared[i]``).
+
+    Everything that does not depend on the scene's map or objects (boxes, comfort, progress, the ego-area
+    reductions, DAC, DDC) runs as one numpy / shapely call over all proposals of all scenes; the
+    point-in-polygon tests of all scenes run as one batch; collisions and TTC stay per scene (their
+    candidate hits are classified in time order, as NAVSIM does).
+    """
+    if not prepared:
+        return []
+    sizes = [len(s) for s in states]
+    split = np.cumsum(sizes)[:-1]
+    all_states = np.concatenate(states)
+    coords = ego_coords(all_states)
+    rings = closed_rings(coords)
+    coords_l = np.split(coords, split)
+    areas_l, inter_l = ego_areas_of_maps([p.drivable for p in prepared], coords_l,
+                                         np.split(all_states[..., :2], split))
+    areas = np.concatenate(areas_l)
+    terms = comfort_terms(all_states)
+    lines = np.empty(len(prepared), dtype=object)
+    lines[:] = [p.centerline for p in prepared]
+    lines = np.repeat(lines, sizes)
+    progress = raw_progress(coords, lines)
+    dac = drivable_area_compliance(areas)
+    ddc = driving_direction_compliance(coords, areas)
+    ttc_rings, ttc_centers = projected_rings(all_states, coords)
+    out = []
+    for i, (p, st, co, ar, ii, po, tp, tc) in enumerate(zip(
+            prepared, states, coords_l, areas_l, inter_l, np.split(rings, split),
+            np.split(ttc_rings, split), np.split(ttc_centers, split))):
+        lo = 0 if i == 0 else split[i - 1]
+        sl = slice(lo, lo + len(st))
+        nc = no_at_fault_collisions(st, co, po, ar, p.observation)
+        ttc = time_to_collision(st, co, ar, ii, p.observation, projected=(tp, tc))
+        out.append(ProposalMetrics(
+            states=st, nc=nc.scores, dac=dac[sl], ddc=ddc[sl], ttc=ttc.scores,
+            comfort=terms[sl].all(axis=-1).astype(np.float64), comfort_terms=terms[sl],
+            progress_raw=progress[sl], collision_step=nc.first_at_fault_step, ttc_step=ttc.first_step,
+            ego_areas=ar, contacts=nc.contacts,
+        ))
+    return out
 
 
 @dataclass

@@ -32,41 +32,32 @@ class Observation:
 
     @classmethod
     def from_tracks(cls, tracks: tuple[Track, ...] | list[Track]) -> Observation:
-        tokens, is_agent, speed, heading0 = [], [], [], []
-        e_track, e_frame, centers, headings, hl, hw = [], [], [], [], [], []
-        for i, t in enumerate(tracks):
-            present = np.flatnonzero(np.isfinite(t.states).all(axis=1))
-            first = t.states[present[0]]
-            tokens.append(t.token)
-            is_agent.append(t.is_agent)
-            heading0.append(float(first[2]))
-            # the metric cache stores non-agent types as static objects: zero velocity
-            speed.append(float(np.hypot(first[3], first[4])) if t.is_agent else 0.0)
-            e_track.append(np.full(len(present), i))
-            e_frame.append(present)
-            centers.append(t.states[present, :2])
-            headings.append(t.states[present, 2])
-            hl.append(np.full(len(present), t.length / 2.0))
-            hw.append(np.full(len(present), t.width / 2.0))
-        if tokens:
-            coords = box_coords(np.concatenate(centers), np.concatenate(headings), np.concatenate(hl),
-                                np.concatenate(hw))
-            polys = polygons(coords)
-            cents = shapely.get_coordinates(shapely.centroid(polys))
-            et, ef = np.concatenate(e_track), np.concatenate(e_frame)
-        else:
-            polys, cents = np.empty(0, dtype=object), np.empty((0, 2))
-            et, ef = np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
-        radius = np.hypot(np.concatenate(hl), np.concatenate(hw)) if tokens else np.empty(0)
-        frame_entries = np.full((len(tokens), NUM_OBSERVATION_FRAMES), -1, dtype=np.int64)
+        n = len(tracks)
+        if n == 0:
+            return cls([], np.zeros(0, dtype=bool), np.zeros(0), np.zeros(0), np.empty(0, dtype=np.int64),
+                       np.empty(0, dtype=np.int64), np.empty(0, dtype=object), np.empty((0, 2)), np.empty(0),
+                       np.full((0, NUM_OBSERVATION_FRAMES), -1, dtype=np.int64))
+        states = np.stack([t.states for t in tracks])  # (n, 51, 5)
+        seen = np.isfinite(states).all(axis=2)
+        first = states[np.arange(n), np.argmax(seen, axis=1)]
+        is_agent = np.array([t.is_agent for t in tracks], dtype=bool)
+        half = np.array([(t.length / 2.0, t.width / 2.0) for t in tracks])
+        et, ef = np.nonzero(seen)  # track-major, frames ascending
+        coords = box_coords(states[et, ef, :2], states[et, ef, 2], half[et, 0], half[et, 1])
+        polys = polygons(coords)
+        # the metric cache stores non-agent types as static objects: zero velocity
+        speed = np.where(is_agent, np.hypot(first[:, 3], first[:, 4]), 0.0)
+        frame_entries = np.full((n, NUM_OBSERVATION_FRAMES), -1, dtype=np.int64)
         frame_entries[et, ef] = np.arange(len(et))
-        return cls(tokens, np.array(is_agent, dtype=bool), np.array(speed), np.array(heading0), et, ef, polys, cents, radius,
+        return cls([t.token for t in tracks], is_agent, speed, first[:, 2].copy(), et, ef, polys,
+                   shapely.get_coordinates(shapely.centroid(polys)), np.hypot(half[et, 0], half[et, 1]),
                    frame_entries)
 
     def query_same_frame(self, geoms: np.ndarray, centers: np.ndarray, radius: float,
                          frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pairs ``(input index, entry index)`` where ``geoms[i]`` (a box of centre ``centers[i]`` and
-        half diagonal ``radius``) intersects an object polygon observed in frame ``frames[i]``.
+        half diagonal ``radius``) intersects an object polygon observed in frame ``frames[i]``. ``geoms`` are
+        shapely polygons or ``(n, 5, 2)`` closed rings; rings become polygons only for the candidates.
 
         A bounding-circle test in numpy picks the candidates; the exact test is GEOS ``intersects`` with
         the ego polygon prepared, the predicate NAVSIM's ``STRtree.query(..., predicate="intersects")``
@@ -84,7 +75,7 @@ class Observation:
         if len(inp) == 0:
             return empty, empty
         ent = ent[track_i, inp]
-        cand = geoms[inp]
+        cand = geoms[inp] if geoms.dtype == object else shapely.polygons(geoms[inp])
         shapely.prepare(cand)
         hit = shapely.intersects(cand, self.entry_polygons[ent])
         order = np.lexsort((ent[hit], inp[hit]))

@@ -24,7 +24,7 @@ import numpy as np
 
 from .cache import ReferenceCache, scene_fingerprint
 from .constants import ReferencePlannerConfig
-from .engine import PreparedScene, ProposalMetrics, aggregate, metrics_of_states
+from .engine import PreparedScene, ProposalMetrics, aggregate, metrics_of_scenes
 from .errors import PredictionError, ScoringError
 from .predictions import as_trajectory
 from .reference_planner import ProposalGenerator, planning_inputs, planning_scene
@@ -85,19 +85,48 @@ def _simulate_batch(proposals: list[np.ndarray], inits: list[np.ndarray]) -> lis
     if not proposals:
         return []
     sizes = [len(p) for p in proposals]
-    states = simulate(np.concatenate(proposals), np.concatenate([np.repeat(i[None], n, 0) for i, n in zip(inits, sizes)]))
+    with np.errstate(all="ignore"):  # a diverging proposal is caught per scene below, not warned about
+        states = simulate(np.concatenate(proposals),
+                          np.concatenate([np.repeat(i[None], n, 0) for i, n in zip(inits, sizes)]))
     return np.split(states, np.cumsum(sizes)[:-1])
+
+
+def _isolated(fn, keys: list, fail) -> dict:
+    """``fn(keys) -> {key: result}`` run as one batch; when the batch raises, it is split in halves until
+    the failing keys are found, so one bad scene costs exactly itself (``fail(key, exc)``), whatever the
+    chunk size. Rows of a batch are independent, so the results do not depend on how it was split."""
+    if not keys:
+        return {}
+    try:
+        return fn(keys)
+    except Exception as exc:  # noqa: BLE001 - a scene that cannot be scored is counted, never dropped
+        if len(keys) == 1:
+            fail(keys[0], exc)
+            return {}
+        mid = len(keys) // 2
+        out = _isolated(fn, keys[:mid], fail)
+        out.update(_isolated(fn, keys[mid:], fail))
+        return out
+
+
+def _check_finite(states: np.ndarray, what: str) -> None:
+    if not np.isfinite(states).all():
+        raise ScoringError(f"simulation of the {what} diverged (non-finite states; are the poses absurdly large?)")
 
 
 def _plan_references(prepared: list[PreparedScene], planner: ReferencePlannerConfig) -> list[np.ndarray]:
     """PDM-Closed references for scenes without one: unroll 15 proposals per scene, simulate all scenes'
-    proposals in one batch, score each scene's against its forecast, unroll the best on to 5 s."""
+    proposals in one batch, score each scene's against its forecast (one metrics batch), unroll the best
+    on to 5 s."""
     inputs = [planning_inputs(p, planner) for p in prepared]
     generators = [ProposalGenerator(i, planner) for i in inputs]
     simulated = _simulate_batch([g.proposals for g in generators], [p.initial_state for p in prepared])
+    for states in simulated:
+        _check_finite(states, "reference planner's proposals")
+    scored = metrics_of_scenes([planning_scene(p, i) for p, i in zip(prepared, inputs)], simulated)
     out = []
-    for p, i, g, states in zip(prepared, inputs, generators, simulated):
-        best = int(np.argmax(aggregate(metrics_of_states(planning_scene(p, i), states)).score))
+    for p, g, m in zip(prepared, generators, scored):
+        best = int(np.argmax(aggregate(m).score))
         out.append(reference_proposal_states(p.scene.ego, g.extend(best)))
     return out
 
@@ -105,14 +134,15 @@ def _plan_references(prepared: list[PreparedScene], planner: ReferencePlannerCon
 def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
                 planner: ReferencePlannerConfig | None = None,
                 memo: dict | None = None) -> list[SceneScore]:
-    """Score a chunk of scenes; all simulations of a stage run as one batch across the chunk's scenes."""
+    """Score a chunk of scenes; every stage runs as one batch across the chunk's scenes, and a failing
+    batch is split until the failing scenes are found (each of them, and only them, counted invalid)."""
     planner = planner or ReferencePlannerConfig()
     cache = ReferenceCache(cache_dir) if cache_dir else None
     memo = {} if memo is None else memo
     results: dict[int, SceneScore] = {}
 
     def fail(k: int, exc: Exception) -> None:
-        reason = str(exc) if isinstance(exc, PredictionError) else f"{type(exc).__name__}: {exc}"
+        reason = str(exc) if isinstance(exc, (PredictionError, ScoringError)) else f"{type(exc).__name__}: {exc}"
         results[k] = SceneScore.invalid(jobs[k].scene.token, reason)
 
     # 1. predictions -> proposal states; prepared scenes and cached references
@@ -145,44 +175,47 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
             ref_inputs[k] = reference_proposal_states(prepared.scene.ego, prepared.scene.reference_trajectory)
         else:
             to_plan.append(k)
-    if to_plan:
-        try:
-            for k, inputs in zip(to_plan, _plan_references([live[k][1] for k in to_plan], planner)):
-                ref_inputs[k] = inputs
-        except Exception:  # noqa: BLE001 - retry one by one to pin the failure on its scene
-            for k in to_plan:
-                try:
-                    ref_inputs[k] = _plan_references([live[k][1]], planner)[0]
-                except Exception as exc:  # noqa: BLE001
-                    fail(k, exc)
-                    live.pop(k)
+    planned = _isolated(lambda ks: dict(zip(ks, _plan_references([live[k][1] for k in ks], planner))),
+                        to_plan, fail)
+    ref_inputs.update(planned)
+    for k in to_plan:
+        if k not in planned:
+            live.pop(k)
 
-    # 3. one batch: every agent proposal and every reference still to simulate
+    # 3. one batch: every agent proposal and every reference still to simulate, [reference, agent] per scene
+    def simulate_scenes(ks: list[int]) -> dict[int, np.ndarray]:
+        rows = [np.stack([ref_inputs[k], live[k][3]]) if k in ref_inputs else live[k][3][None] for k in ks]
+        sim = dict(zip(ks, _simulate_batch(rows, [live[k][1].initial_state for k in ks])))
+        for k in ks:
+            _check_finite(sim[k][-1], "predicted trajectory")
+            _check_finite(sim[k][:-1], "reference trajectory")
+        return sim
+
     order = list(live)
-    batch = [live[k][3][None] for k in order] + [ref_inputs[k][None] for k in order if k in ref_inputs]
-    inits = [live[k][1].initial_state for k in order] + [live[k][1].initial_state for k in order if k in ref_inputs]
-    try:
-        simulated = _simulate_batch(batch, inits)
-    except Exception as exc:  # noqa: BLE001
-        for k in order:
-            fail(k, ScoringError(f"simulation failed: {type(exc).__name__}: {exc}"))
-        return [results[k] for k in sorted(results)]
-    agent_states = dict(zip(order, simulated[:len(order)]))
-    ref_states = dict(zip([k for k in order if k in ref_inputs], simulated[len(order):]))
+    states = _isolated(simulate_scenes, order, fail)
 
-    # 4. metrics and aggregation per scene
+    # 4. metrics of all scenes in one batch, then aggregation per scene
+    def metrics(ks: list[int]) -> dict[int, ProposalMetrics]:
+        return dict(zip(ks, metrics_of_scenes([live[k][1] for k in ks], [states[k] for k in ks])))
+
+    order = [k for k in order if k in states]
+    with np.errstate(all="ignore"):
+        computed = _isolated(metrics, order, fail)
     for k in order:
+        if k not in computed:
+            continue
         fp, prepared, ref, _ = live[k]
         token = jobs[k].scene.token
         try:
+            m = computed[k]
             if ref is None:
-                ref = metrics_of_states(prepared, ref_states[k])
+                ref, m = m.take([0]), m.take([1])
                 if cache is not None:
                     cache.put(token, fp, _reference_to_arrays(ref, ref_inputs[k]))
             memo[fp] = (prepared, ref)
             while len(memo) > _MEMO_SIZE:  # bounded: drop the oldest prepared scene
                 memo.pop(next(iter(memo)))
-            results[k] = _scene_score(token, ref, metrics_of_states(prepared, agent_states[k]))
+            results[k] = _scene_score(token, ref, m)
         except Exception as exc:  # noqa: BLE001
             fail(k, exc)
     return [results[k] for k in sorted(results)]

@@ -57,7 +57,7 @@ def sample_times_us(t0_us: int) -> np.ndarray:
     """The 41 query times of ``get_trajectory_as_array`` (before clipping)."""
     times_s = np.arange(0.0, NUM_POSES * DT + DT, DT)
     times_s += t0_us * 1e-6
-    return np.array([int(t * 1e6) for t in times_s], dtype=np.int64)
+    return (times_s * 1e6).astype(np.int64)  # truncation toward zero, as int() in NAVSIM
 
 
 def interpolate_states(times_us: np.ndarray, linear: np.ndarray, headings: np.ndarray, t0_us: int) -> np.ndarray:
@@ -100,7 +100,7 @@ def agent_proposal_states(ego, poses: np.ndarray, interval_s: float) -> np.ndarr
     n = min(len(timesteps), len(poses))  # zip() in NAVSIM truncates to the shorter
     absolute = relative_to_absolute(init[:3], poses[:n])
     ax_, ay_ = rear_axle_roundtrip(absolute[:, 0], absolute[:, 1], absolute[:, 2])
-    times = np.array([ego.time_us] + [int(t * 1e6) for t in timesteps[:n]], dtype=np.int64)
+    times = np.concatenate([[np.int64(ego.time_us)], (timesteps[:n] * 1e6).astype(np.int64)])
     linear = np.zeros((n + 1, 7))
     linear[0] = _initial_linear(init)
     linear[1:, 0], linear[1:, 1] = ax_, ay_

@@ -47,15 +47,16 @@ def classify(state: np.ndarray, coords: np.ndarray, obs: Observation, entry: int
     return LATERAL
 
 
-def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, ego_polygons: np.ndarray,
+def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, ego_rings: np.ndarray,
                            areas: np.ndarray, obs: Observation) -> CollisionResult:
-    b, t = ego_polygons.shape
+    """``ego_rings``: ``(B, T, 5, 2)`` closed rings of the ego boxes (:func:`..ego_box.closed_rings`)."""
+    b, t = ego_rings.shape[:2]
     scores = np.ones(b)
     first = np.full(b, np.inf)
     contacts: list[list[dict]] = [[] for _ in range(b)]
     steps = np.tile(np.arange(t), b)
     centers = coords[:, :, CENTER].reshape(-1, 2)
-    inp, ent = obs.query_same_frame(ego_polygons.ravel(), centers, EGO_RADIUS, steps)
+    inp, ent = obs.query_same_frame(ego_rings.reshape(-1, 5, 2), centers, EGO_RADIUS, steps)
     if len(inp) == 0:
         return CollisionResult(scores, first, contacts)
     order = np.lexsort((ent, inp // t, inp % t))  # by step, then proposal

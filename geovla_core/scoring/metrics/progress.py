@@ -9,7 +9,8 @@ import shapely
 from ..ego_box import CENTER
 
 
-def raw_progress(coords: np.ndarray, centerline: shapely.LineString) -> np.ndarray:
+def raw_progress(coords: np.ndarray, centerline: shapely.LineString | np.ndarray) -> np.ndarray:
+    """``(B,)`` raw progress; ``centerline`` is one line or one per proposal."""
     start = shapely.points(coords[:, 0, CENTER])
     end = shapely.points(coords[:, -1, CENTER])
     with np.errstate(invalid="ignore"):

@@ -27,9 +27,9 @@ class TTCResult:
     first_step: np.ndarray  # (B,) float, inf when none
 
 
-def projected_polygons(states: np.ndarray, coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(B, T, 4)`` ego polygons shifted by speed * {0, 0.3, 0.6, 0.9} s along the heading, and their
-    ``(B, T, 4, 2)`` centres."""
+def projected_rings(states: np.ndarray, coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(B, T, 4, 5, 2)`` closed rings of the ego box shifted by speed * {0, 0.3, 0.6, 0.9} s along the
+    heading, and their ``(B, T, 4, 2)`` centres (polygons are made only for candidate hits)."""
     rings = closed_rings(coords)  # (B, T, 5, 2)
     speeds = np.hypot(states[..., 3], states[..., 4])
     dxy = np.stack([np.cos(states[..., 2]) * speeds, np.sin(states[..., 2]) * speeds], axis=-1)
@@ -38,22 +38,23 @@ def projected_polygons(states: np.ndarray, coords: np.ndarray) -> tuple[np.ndarr
     for k, step in enumerate(TTC_FUTURE_STEPS):
         shifted[:, :, k] = shifted[:, :, k] + dxy[:, :, None] * (float(step) * DT)
         centers[:, :, k] = centers[:, :, k] + dxy * (float(step) * DT)
-    return shapely.polygons(shifted), centers
+    return shifted, centers
 
 
 def time_to_collision(states: np.ndarray, coords: np.ndarray, areas: np.ndarray, in_intersection: np.ndarray,
-                      obs: Observation) -> TTCResult:
+                      obs: Observation, projected: tuple[np.ndarray, np.ndarray] | None = None) -> TTCResult:
+    """``projected``: :func:`projected_rings` of these states when already computed (in a batch)."""
     b, t = states.shape[:2]
     n_future = len(TTC_FUTURE_STEPS)
     scores = np.ones(b)
     first = np.full(b, np.inf)
     speeds = np.hypot(states[..., 3], states[..., 4])
-    polys, centers = projected_polygons(states, coords)
+    rings, centers = projected if projected is not None else projected_rings(states, coords)
     flat_p = np.repeat(np.arange(b), t * n_future)
     flat_t = np.tile(np.repeat(np.arange(t), n_future), b)
     flat_k = np.tile(np.arange(n_future), b * t)
     frames = flat_t + np.asarray(TTC_FUTURE_STEPS)[flat_k]
-    inp, ent = obs.query_same_frame(polys.ravel(), centers.reshape(-1, 2), EGO_RADIUS, frames)
+    inp, ent = obs.query_same_frame(rings.reshape(-1, 5, 2), centers.reshape(-1, 2), EGO_RADIUS, frames)
     if len(inp) == 0:
         return TTCResult(scores, first)
     order = np.lexsort((ent, flat_p[inp], flat_k[inp], flat_t[inp]))  # step, projection, proposal
