@@ -24,8 +24,8 @@ from typing import IO, Iterator, Sequence
 
 from .errors import DatasetError, OutputError
 
-__all__ = ["INCOMPLETE", "AtomicDir", "atomic_dir", "atomic_file", "atomic_write_text", "check_complete",
-           "prepare_target"]
+__all__ = ["INCOMPLETE", "IMAGE_SUFFIXES", "AtomicDir", "atomic_dir", "atomic_file", "atomic_write_text",
+           "check_complete", "check_output_file", "prepare_target"]
 
 INCOMPLETE = ".geovla-incomplete"
 
@@ -144,3 +144,24 @@ def check_complete(root: str | Path, what: str) -> None:
     if (root / INCOMPLETE).exists():
         raise DatasetError(f"{root}: incomplete {what} (its build was interrupted or is still running; "
                            f"rebuild it)")
+
+
+IMAGE_SUFFIXES = (".png", ".svg", ".pdf", ".jpg", ".jpeg", ".tif", ".tiff", ".webp", ".eps", ".ps", ".svgz")
+
+
+def check_output_file(path: str | Path, suffixes: Sequence[str] | None = None, what: str = "output file") -> Path:
+    """Fail fast, in one sentence, for an output file that cannot be written: a directory, an unknown
+    suffix (``suffixes``, e.g. :data:`IMAGE_SUFFIXES`), or a parent folder that cannot be created."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: is a directory; give a file name for the {what}")
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise OutputError(f"{path}: unknown {what} type {path.suffix or '(no suffix)'!r}; "
+                          f"use one of {', '.join(s.lstrip('.') for s in suffixes)}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot create its folder {path.parent} ({exc.strerror or exc})") from None
+    if not os.access(path.parent, os.W_OK):
+        raise OutputError(f"{path}: folder {path.parent} is not writable")
+    return path

@@ -28,7 +28,9 @@ def load(path: str, overrides: list[str]) -> dict:
     if bad:
         raise ConfigError(f"override {bad[0]!r} must look like key=value (e.g. finetune.optim.lr=1e-4)")
     try:
-        node = OmegaConf.merge(OmegaConf.load(path), OmegaConf.from_dotlist(overrides))
+        from ..yamlload import load_yaml
+
+        node = OmegaConf.merge(load_yaml(path), OmegaConf.from_dotlist(overrides))
         return OmegaConf.to_container(node, resolve=True)
     except FileNotFoundError:
         raise ConfigError(f"{path}: config file not found") from None

@@ -3,12 +3,18 @@
 Each name in :data:`COMMANDS` is a module ``geovla_core.cli.<name>`` with ``register(subparsers)``,
 which adds its parser and sets ``func(args) -> int``. Modules are imported when the parser is built,
 so a subcommand's heavy imports belong inside its ``func``.
+
+:func:`main` is the one error boundary of every subcommand: a :class:`~geovla_core.errors.GeovlaError`
+or an operating-system error (missing file, permission denied, disk full) is printed as one line
+``geovla CMD: error: ...`` (exit 1); Ctrl-C exits 130; a closed pipe (``geovla map info F | head -1``)
+ends quietly (exit 141, as after SIGPIPE). Anything else is a bug in geovla and keeps its traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import Sequence
 
@@ -47,13 +53,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 0
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside the boundary, not at interpreter exit
+        return code
+    except BrokenPipeError:
+        _silence_stdout()
+        return 141
     except GeovlaError as exc:
         print(f"geovla {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"geovla {args.command}: error: {_os_message(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"geovla {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _os_message(exc: OSError) -> str:
+    where = f"{exc.filename}: " if exc.filename else ""
+    return f"{where}{exc.strerror or exc}"
+
+
+def _silence_stdout() -> None:
+    """After EPIPE, point stdout at /dev/null so Python's final flush cannot raise again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -55,6 +55,10 @@ def run_plot(args: argparse.Namespace) -> int:
     from geovla_core.maps import load_map
     from geovla_core.maps.plot import plot_map
 
+    if args.dpi <= 0:
+        from geovla_core.errors import ConfigError
+
+        raise ConfigError(f"--dpi must be positive, got {args.dpi}")
     rmap = load_map(args.file, args.source)
     out = plot_map(rmap, args.output, dpi=args.dpi, label_ids=args.ids)
     print(f"wrote {out}")

@@ -62,6 +62,8 @@ def run_build(args: argparse.Namespace) -> int:
         h, w = (int(x) for x in args.size.lower().split("x"))
     except ValueError:
         raise ValidationError(f"--size must look like 64x128, got {args.size!r}") from None
+    if args.workers < 1:
+        raise ValidationError(f"--workers must be at least 1, got {args.workers}")
     cfg = BuildConfig(maps=_map_files(args.maps), n=args.n, seed=args.seed, holdout=list(args.holdout),
                       camera=CameraConfig(height=h, width=w), include_logged=not args.no_logged,
                       workers=args.workers)
@@ -78,8 +80,11 @@ def run_build(args: argparse.Namespace) -> int:
 
 
 def run_show(args: argparse.Namespace) -> int:
+    from ..atomic import IMAGE_SUFFIXES, check_output_file
     from ..scenes.bev import draw_scene
     from ..scenes.dataset import SceneDataset
+
+    check_output_file(args.output, IMAGE_SUFFIXES, "image")
 
     ds = SceneDataset(args.dataset)
     if not 0 <= args.index < len(ds):

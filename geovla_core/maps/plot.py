@@ -32,6 +32,10 @@ def plot_map(rmap: RoadMap, output: str | Path, *, dpi: int = 150, label_ids: bo
     """Render ``rmap`` to ``output`` (format from its suffix) and return the path."""
     import matplotlib
 
+    from ..atomic import IMAGE_SUFFIXES, check_output_file
+
+    check_output_file(output, IMAGE_SUFFIXES, "image")
+
     matplotlib.use("Agg", force=True)
     from matplotlib import pyplot as plt
     from matplotlib.lines import Line2D

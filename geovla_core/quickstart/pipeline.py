@@ -33,16 +33,18 @@ def load_quickstart_config(path: str | Path | None = None, overrides: Sequence[s
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
+    from ..yamlload import check_types_like, load_yaml
+
     try:
         layers = [OmegaConf.load(DEFAULT_CONFIG)]
         if path is not None:
-            if not Path(path).is_file():
-                raise ConfigError(f"{path}: config file not found")
-            layers.append(OmegaConf.load(path))
+            layers.append(load_yaml(path))
         bad = [o for o in overrides if "=" not in o]
         if bad:
             raise ConfigError(f"override {bad[0]!r} must look like key=value (e.g. scenes.n=800)")
-        return OmegaConf.merge(*layers, OmegaConf.from_dotlist(list(overrides)))
+        merged = OmegaConf.merge(*layers, OmegaConf.from_dotlist(list(overrides)))
+        check_types_like(layers[0], merged, "quickstart config")
+        return merged
     except OmegaConfBaseException as exc:
         raise ConfigError(f"quickstart config: {exc}") from None
 

@@ -148,10 +148,9 @@ def load_config(source: "str | Path | dict | Stage1Config | None" = None,
     base = OmegaConf.structured(Stage1Config)
     try:
         if isinstance(source, (str, Path)):
-            path = Path(source)
-            if not path.is_file():
-                raise ConfigError(f"{path}: config file not found")
-            layers = [OmegaConf.load(path)]
+            from ..yamlload import load_yaml
+
+            layers = [load_yaml(source)]
         elif isinstance(source, Stage1Config):
             layers = [OmegaConf.structured(source)]
         elif isinstance(source, dict):

@@ -123,8 +123,8 @@ def test_failed_qa_build_leaves_no_partial_images(scenes6, tmp_path, monkeypatch
 
     monkeypatch.setattr(qa_build, "_write_image", write)
     out = tmp_path / "qa"
-    with pytest.raises(OSError):
-        main(["qa", "build", "--scenes", str(scenes6), "--out", str(out), "--n", "20", "--split", "all"])
+    assert main(["qa", "build", "--scenes", str(scenes6), "--out", str(out), "--n", "20", "--split", "all"]) == 1
+    assert "No space left on device" in capsys.readouterr().err
     assert not out.exists() and _siblings(out) == []
 
 
