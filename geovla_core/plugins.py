@@ -44,6 +44,15 @@ KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
 
 
+# A plugin's import or hook may raise anything, sys.exit() included (SystemExit); only Ctrl-C reaches the host.
+_PLUGIN_FAULTS = BaseException
+
+
+def _reraise_interrupt(exc: BaseException) -> None:
+    if isinstance(exc, KeyboardInterrupt):
+        raise exc
+
+
 def _env_flag(name: str) -> bool:
     return os.environ.get(name, "").strip().lower() in {"1", "true", "yes", "on"}
 
@@ -132,7 +141,8 @@ class GeovlaPluginManager:
         for module_path in BUILTIN_PLUGINS:
             try:
                 module = importlib.import_module(module_path)
-            except Exception as exc:  # a broken built-in is still reported, not fatal
+            except _PLUGIN_FAULTS as exc:  # a broken built-in is still reported, not fatal
+                _reraise_interrupt(exc)
                 self._fail(module_path, "geovla-core", __version__, "import", f"{type(exc).__name__}: {exc}")
                 continue
             self._add(module, module_path, "geovla-core", __version__, "builtin", check_api=False)
@@ -155,7 +165,8 @@ class GeovlaPluginManager:
             seen[ep.name] = ep.value
             try:
                 plugin = ep.load()
-            except Exception as exc:
+            except _PLUGIN_FAULTS as exc:
+                _reraise_interrupt(exc)
                 self._fail(ep.name, dist, version, "import", f"{type(exc).__name__}: {exc}")
                 continue
             self._add(plugin, ep.name, dist, version, "entrypoint", check_api=True)
@@ -251,7 +262,8 @@ class GeovlaPluginManager:
                 register = self._register_callback(kind, required, impl.plugin_name, tables[kind], pending)
                 try:
                     impl.function(register=register)
-                except Exception as exc:
+                except _PLUGIN_FAULTS as exc:
+                    _reraise_interrupt(exc)
                     self.failures = [f for f in self.failures if not (f.name == impl.plugin_name and f.stage == "register")]
                     record = self.records.get(impl.plugin_name)
                     self._fail(impl.plugin_name, record.distribution if record else None,
@@ -301,7 +313,8 @@ class LazyFactory:
         """The factory itself (imports its module)."""
         try:
             obj: Any = importlib.import_module(self._module)
-        except Exception as exc:
+        except _PLUGIN_FAULTS as exc:
+            _reraise_interrupt(exc)
             raise PluginError(f"factory {self.target}: cannot import {self._module} ({type(exc).__name__}: {exc})") from None
         for part in self._attr.split("."):
             try:
