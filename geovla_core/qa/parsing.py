@@ -156,6 +156,24 @@ class FactSpec:
                 return label
         return None
 
+    # -- validation ------------------------------------------------------------------------------
+    def truth_problem(self, truth: Any) -> str | None:
+        """Why ``truth`` cannot be this fact's value (a wrong type or an unknown label), or None."""
+        if self.kind == "number":
+            ok = isinstance(truth, (int, float)) and not isinstance(truth, bool)
+            return None if ok else f"must be a number, got {truth!r}"
+        if self.kind in ("count", "ordinal"):
+            whole = isinstance(truth, int) and not isinstance(truth, bool) or \
+                isinstance(truth, float) and truth.is_integer()
+            if not whole or truth < (1 if self.kind == "ordinal" else 0):
+                return f"must be a whole number {'>= 1' if self.kind == 'ordinal' else '>= 0'}, got {truth!r}"
+            return None
+        if self.kind == "choice":
+            labels = [label for label, _ in self.choices]
+            if not isinstance(truth, str) or truth not in labels:
+                return f"must be one of {', '.join(labels)}, got {truth!r}"
+        return None
+
     # -- comparison ------------------------------------------------------------------------------
     def matches(self, predicted: Any, truth: Any) -> bool:
         """Whether an extracted value agrees with the truth (tolerance for numbers, exact otherwise)."""

@@ -44,6 +44,15 @@ _CATEGORY_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 _FIELDS = ("id", "image", "category", "conversations")
 
 
+def _fact_problem(name: str, value: Any) -> str | None:
+    """A known fact's value of the wrong type or label (the probe could not compare it); unknown fact
+    names are left to the probe, which names them."""
+    from .facts import FACTS
+
+    spec = FACTS.get(name)
+    return spec.truth_problem(value) if spec is not None else None
+
+
 def _check_truth(truth: Any, where: str) -> dict[str, Any]:
     if not isinstance(truth, Mapping):
         raise DatasetError(f"{where}: field 'truth' must be an object of fact name -> value, got {type(truth).__name__}")
@@ -55,6 +64,9 @@ def _check_truth(truth: Any, where: str) -> dict[str, Any]:
             raise DatasetError(f"{where}: truth fact '{key}' is not finite ({value})")
         if not isinstance(value, (bool, int, float, str)):
             raise DatasetError(f"{where}: truth fact '{key}' must be a number, string or boolean, got {type(value).__name__}")
+        problem = _fact_problem(key, value)
+        if problem:
+            raise DatasetError(f"{where}: truth fact '{key}' {problem}")
         out[key] = value
     return out
 
