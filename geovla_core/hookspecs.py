@@ -113,6 +113,31 @@ def geovla_register_map_sources(register: Register) -> None:
 
 
 @hookspec
+def geovla_register_scene_sources(register: Register) -> None:
+    """Register readers of recorded driving datasets (logs + camera files + maps) into geovla scenes.
+
+    Arguments:
+        register: ``register(name: str, source, *, description: str = "")``. ``source`` has
+            ``scenes(data, split, maps=None, **options) -> Iterator[RecordedScene]``: ``data`` is the
+            dataset's root folder, ``split`` its split folder name, ``maps`` its map root (None: the
+            source's default), ``options`` source-specific filters (``tokens``, ``logs``, ``limit``,
+            ``holdout`` ... whatever the source documents). Each
+            :class:`geovla_core.scenes.sources.RecordedScene` holds a :class:`~geovla_core.scenes.Scene`
+            with its decoded front image and, optionally, the camera file's own bytes (kept as recorded).
+            Errors are :class:`~geovla_core.errors.GeovlaError` naming the file and field.
+
+    Returns: nothing. ``geovla scenes build --source NAME --data DIR --split SPLIT`` writes a scene
+    dataset from a registered source (:func:`geovla_core.scenes.sources.build_from_source`).
+
+    Example::
+
+        @hookimpl
+        def geovla_register_scene_sources(register):
+            register("navsim", NavsimSceneSource(), description="OpenScene logs + sensor blobs + nuPlan maps")
+    """
+
+
+@hookspec
 def geovla_register_qa_generators(register: Register) -> None:
     """Register Geo-QA generators (question-answer pairs about a scene).
 

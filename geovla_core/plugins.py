@@ -38,6 +38,7 @@ KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
     "planner": ("geovla_register_planners", ("__call__",)),
     "scorer": ("geovla_register_scorers", ("__call__",)),
     "map_source": ("geovla_register_map_sources", ("load", "can_load")),
+    "scene_source": ("geovla_register_scene_sources", ("scenes",)),
     "qa_generator": ("geovla_register_qa_generators", ("generate",)),
     "scoring_format": ("geovla_register_scoring_formats", ("can_read", "load")),
 }

@@ -11,12 +11,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = p.add_subparsers(dest="scenes_command", metavar="ACTION", required=True)
 
     b = sub.add_parser("build", help="build a scene dataset (front images + scenes.jsonl + manifest.json)")
-    b.add_argument("--maps", nargs="+", metavar="PATH", help="map files or folders (default: the bundled maps)")
+    b.add_argument("--maps", nargs="+", metavar="PATH",
+                   help="map files or folders (default: the bundled maps); with --source: the dataset's map root")
     b.add_argument("--out", required=True, help="output dataset directory")
-    b.add_argument("--n", type=int, default=2000, help="number of scenes (default 2000)")
+    b.add_argument("--n", type=int, default=None,
+                   help="number of scenes (default 2000; with --source: at most this many, default all)")
+    b.add_argument("--source", metavar="NAME",
+                   help="read recorded scenes with this registered scene source (e.g. navsim) instead of generating them")
+    b.add_argument("--data", metavar="DIR", help="with --source: the dataset root (NAVSIM: OPENSCENE_DATA_ROOT)")
+    b.add_argument("--split", metavar="NAME", help="with --source: the split folder (NAVSIM: e.g. trainval, test, mini)")
+    b.add_argument("--tokens", metavar="FILE",
+                   help="with --source: keep only the scene tokens listed in FILE (one a line, e.g. navtrain's)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--holdout", nargs="*", default=[], metavar="MAP",
-                   help="maps (name, file name or stem) whose scenes get split 'holdout' instead of 'train'")
+                   help="maps (name, file name or stem) whose scenes get split 'holdout' instead of 'train'; "
+                        "with --source: split names (e.g. test) whose scenes are held out")
     b.add_argument("--workers", type=int, default=1, help="worker processes (the result does not depend on it)")
     b.add_argument("--no-logged", action="store_true", help="only generated scenes")
     b.add_argument("--size", default="64x128", metavar="HxW", help="image size (default 64x128)")
@@ -51,7 +60,43 @@ def _map_files(paths: list[str] | None):
     return out
 
 
+def _run_source_build(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    from ..errors import DatasetError
+    from ..scenes.sources import build_from_source
+
+    if not args.data or not args.split:
+        raise DatasetError("--source needs --data DIR and --split NAME")
+    if args.maps and len(args.maps) != 1:
+        raise DatasetError("with --source, --maps takes one map root folder")
+    options = {"holdout": args.split in args.holdout}
+    if args.n is not None and args.n < 1:
+        raise DatasetError(f"--n must be at least 1, got {args.n}")
+    if args.n is not None:
+        options["limit"] = args.n
+    if args.tokens:
+        path = Path(args.tokens)
+        if not path.is_file():
+            raise DatasetError(f"{path}: no such token list")
+        options["tokens"] = [t.strip() for t in path.read_text(encoding="utf-8").splitlines() if t.strip()]
+    t0 = time.perf_counter()
+    with tqdm(total=args.n, unit="scene", desc="scenes") as bar:
+        manifest = build_from_source(args.source, args.out, data=args.data, split=args.split,
+                                     maps=args.maps[0] if args.maps else None, overwrite=args.overwrite,
+                                     progress=bar.update, **options)
+    dt = time.perf_counter() - t0
+    c = manifest["counts"]
+    print(f"wrote {manifest['num_scenes']} {args.source} scenes to {args.out} in {dt:.1f} s")
+    print(f"  command: {c['command']}\n  scenario: {c['scenario']}\n  split: {c['split']}")
+    return 0
+
+
 def run_build(args: argparse.Namespace) -> int:
+    if args.source:
+        return _run_source_build(args)
     from tqdm import tqdm
 
     from ..errors import ValidationError
@@ -64,6 +109,8 @@ def run_build(args: argparse.Namespace) -> int:
         raise ValidationError(f"--size must look like 64x128, got {args.size!r}") from None
     if args.workers < 1:
         raise ValidationError(f"--workers must be at least 1, got {args.workers}")
+    if args.n is None:
+        args.n = 2000
     cfg = BuildConfig(maps=_map_files(args.maps), n=args.n, seed=args.seed, holdout=list(args.holdout),
                       camera=CameraConfig(height=h, width=w), include_logged=not args.no_logged,
                       workers=args.workers)

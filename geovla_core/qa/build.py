@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -83,7 +84,10 @@ def _write_image(scene: QAScene, target: Path) -> None:
     if img is None:
         raise DatasetError(f"scene {scene.token}: has no front image to pair with its Geo-QA samples")
     tmp = target.with_name(target.name + ".tmp")
-    Image.fromarray(img).save(tmp, format="JPEG", quality=JPEG_QUALITY)
+    if isinstance(scene.image, (str, Path)) and Path(scene.image).suffix.lower() in (".jpg", ".jpeg"):
+        shutil.copyfile(scene.image, tmp)  # a recorded camera JPEG (NAVSIM's CAM_F0) stays byte for byte
+    else:
+        Image.fromarray(img).save(tmp, format="JPEG", quality=JPEG_QUALITY)
     os.replace(tmp, target)
 
 

@@ -57,7 +57,9 @@ def scenes_from_dataset(path: str | Path, *, split: str | None = "train", limit:
     out: list[QAScene] = []
     for i in it:
         scene = ds.scene(i, load_image=False)
-        out.append(qa_scene_from_scene(scene, _image_loader(ds, i)))
+        recorded = ds.image_path(i)  # a recorded JPEG (e.g. NAVSIM's CAM_F0) is copied into Geo-QA as is
+        jpeg = recorded is not None and recorded.suffix.lower() in (".jpg", ".jpeg")
+        out.append(qa_scene_from_scene(scene, recorded if jpeg else _image_loader(ds, i)))
     return out
 
 

@@ -70,7 +70,9 @@ class DatasetWriter:
         self._summaries: list[dict[str, str]] = []
         self._tokens: set[str] = set()
 
-    def add(self, scene: Scene) -> None:
+    def add(self, scene: Scene, *, image_bytes: bytes | None = None, image_suffix: str = ".jpg") -> None:
+        """Append ``scene``; its image is written as PNG, or, with ``image_bytes`` (a recorded camera
+        file, e.g. a NAVSIM JPEG), as those bytes unchanged under ``front/<token><image_suffix>``."""
         if scene.image is None:
             raise DatasetError(f"scene {scene.token}: has no image to write")
         if scene.token in self._tokens:
@@ -78,8 +80,14 @@ class DatasetWriter:
         if any(c in scene.token for c in "/\\") or scene.token.startswith("."):
             raise DatasetError(f"scene token {scene.token!r} is not a safe file name")
         self._tokens.add(scene.token)
-        rel = f"{IMAGE_DIR}/{scene.token}.png"
-        Image.fromarray(scene.image).save(self._dir / rel, compress_level=1)
+        if image_bytes is not None:
+            if image_suffix.lower() not in (".jpg", ".jpeg", ".png"):
+                raise DatasetError(f"scene {scene.token}: image suffix {image_suffix!r} is not .jpg, .jpeg or .png")
+            rel = f"{IMAGE_DIR}/{scene.token}{image_suffix.lower()}"
+            (self._dir / rel).write_bytes(image_bytes)
+        else:
+            rel = f"{IMAGE_DIR}/{scene.token}.png"
+            Image.fromarray(scene.image).save(self._dir / rel, compress_level=1)
         self._fh.write(json.dumps(scene.to_record(rel), separators=(",", ":")) + "\n")
         self._summaries.append({"token": scene.token, "split": scene.split, "map": scene.map_ref.name,
                                 "kind": scene.kind, "command": scene.command.name.lower(),
@@ -247,6 +255,15 @@ class SceneDataset:
         if not isinstance(rec, dict):
             raise DatasetError(f"{where}: a record must be a JSON object")
         return rec, where
+
+    def image_path(self, i: int) -> Path | None:
+        """The front-image file of scene ``i`` inside the dataset (None when the record names none)."""
+        rec, where = self._record(i)
+        rel = rec.get("image")
+        if not isinstance(rel, str) or not rel or Path(rel).is_absolute():
+            return None
+        path = (self.root / rel).resolve()
+        return path if path.is_relative_to(self.root.resolve()) else None
 
     def scene(self, i: int, *, load_image: bool | None = None) -> Scene:
         rec, where = self._record(i)

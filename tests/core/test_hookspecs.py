@@ -46,6 +46,7 @@ VALID = {
     "map_source": types.SimpleNamespace(suffixes=(".x",), can_load=lambda p: True, load=lambda p: None),
     "qa_generator": types.SimpleNamespace(category="lane", kind="static", generate=lambda scene, rng: None),
     "scoring_format": types.SimpleNamespace(kind="scenes", can_read=lambda p: True, load=lambda p: []),
+    "scene_source": types.SimpleNamespace(scenes=lambda data, split, maps=None, **options: iter(())),
 }
 
 

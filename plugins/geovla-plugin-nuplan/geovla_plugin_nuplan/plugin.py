@@ -30,6 +30,29 @@ class NuPlanMapSource:
         return load_nuplan_map(path)
 
 
+class NavsimSceneSource:
+    """OpenScene / NAVSIM logs (``<data>/navsim_logs/<split>/*.pkl``), sensor blobs
+    (``<data>/sensor_blobs/<split>/<log>/CAM_F0/*.jpg``) and nuPlan maps (``maps``, default ``<data>/maps``)
+    -> scenes with NAVSIM's scene semantics (:mod:`geovla_plugin_nuplan.navsim_scenes`).
+
+    Options: ``tokens`` / ``logs`` (keep only these), ``frame_interval`` (frames between scene starts;
+    default 14, no overlap), ``has_route`` (default True), ``holdout`` (mark the scenes held out),
+    ``limit`` (at most this many scenes).
+    """
+
+    name = "navsim"
+
+    def scenes(self, data, split, maps=None, **options):
+        from .navsim_scenes import iter_navsim_scenes
+
+        return iter_navsim_scenes(data, split, maps, **options)
+
+
+@hookimpl
+def geovla_register_scene_sources(register) -> None:
+    register("navsim", NavsimSceneSource(), description="OpenScene/NAVSIM logs + CAM_F0 sensor blobs + nuPlan maps")
+
+
 @hookimpl
 def geovla_register_map_sources(register) -> None:
     register("nuplan", NuPlanMapSource(), description="nuPlan GeoPackage maps (.gpkg; lanes, connectors, roadblocks)")
