@@ -143,11 +143,13 @@ class PlanningInputs:
     speed_limit_mps: float | None
 
 
-def planning_inputs(prepared, config: ReferencePlannerConfig | None = None) -> PlanningInputs:
-    """The forecast for a prepared scene (``PreparedScene``): its t0 objects, not its logged future."""
+def planning_inputs(prepared, config: ReferencePlannerConfig | None = None,
+                    detections: tuple[Track, ...] | None = None) -> PlanningInputs:
+    """The forecast for a prepared scene (``PreparedScene``): its objects at t0 (the first state row of
+    ``detections``, by default of the scene's tracks), not its logged future."""
     config = config or ReferencePlannerConfig()
     init = prepared.initial_state
-    forecast = forecast_tracks(prepared.scene.tracks, init, config)
+    forecast = forecast_tracks(prepared.scene.tracks if detections is None else detections, init, config)
     return PlanningInputs(prepared.scene, init, Observation.from_tracks(forecast), prepared.scene.speed_limit_mps)
 
 
@@ -266,13 +268,17 @@ def planning_scene(prepared, inputs: PlanningInputs):
     return replace(prepared, observation=inputs.observation, reference=None)
 
 
-def plan_reference(prepared, config: ReferencePlannerConfig | None = None) -> np.ndarray:
-    """PDM-Closed's trajectory for a prepared scene: ``(51, 3)`` rear-axle poses at t0 + k * 0.1 s."""
+def plan_reference(prepared, config: ReferencePlannerConfig | None = None,
+                   detections: tuple[Track, ...] | None = None) -> np.ndarray:
+    """PDM-Closed's trajectory for a prepared scene: ``(51, 3)`` rear-axle poses at t0 + k * 0.1 s.
+
+    ``detections``: the objects PDM-Closed observes at t0, when they differ from the first frame of the
+    scene's tracks (NAVSIM plans on the log's raw boxes, the tracks are their 10 Hz interpolation)."""
     from .engine import aggregate, metrics_of_states
     from .simulation import simulate
 
     config = config or ReferencePlannerConfig()
-    inputs = planning_inputs(prepared, config)
+    inputs = planning_inputs(prepared, config, detections)
     gen = ProposalGenerator(inputs, config)
     states = simulate(gen.proposals, inputs.initial_state)
     best = int(np.argmax(aggregate(metrics_of_states(planning_scene(prepared, inputs), states)).score))
