@@ -248,11 +248,7 @@ def _relative(origin: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 
 def log_scenes(log: str | Path) -> list[list[dict[str, Any]]]:
-    """The NAVSIM scenes of one OpenScene log (windows of 14 frames, one after another)."""
-    from geovla_core.io import BUILTIN_GLOBALS, NUMPY_GLOBALS, safe_load
+    """The NAVSIM scenes (14-frame windows) of one OpenScene log, read by :func:`.openscene.read_log`."""
+    from .openscene import read_log, scene_windows
 
-    frames = safe_load(log, {**NUMPY_GLOBALS, **BUILTIN_GLOBALS}, format_name="OpenScene log")
-    if not isinstance(frames, list):
-        raise DatasetError(f"{log}: an OpenScene log is a list of frame dicts, got {type(frames).__name__}")
-    n = NUM_HISTORY_FRAMES + NUM_FUTURE_FRAMES
-    return [frames[i:i + n] for i in range(0, len(frames) - n + 1, n)]
+    return [w.frames for w in scene_windows(read_log(log), log)]
