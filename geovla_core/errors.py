@@ -46,3 +46,7 @@ class ConfigError(GeovlaError):
 class OutputError(GeovlaError):
     """An output location cannot be written: it exists without --overwrite, holds other files, or is not
     a folder."""
+
+
+class GeovlaWarning(UserWarning):
+    """Something was read or resumed in a way the user should know about (the CLI prints it as one line)."""

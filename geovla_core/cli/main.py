@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    _one_line_warnings()
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
@@ -68,6 +69,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"geovla {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _one_line_warnings() -> None:
+    """geovla's own warnings (a repaired map element, a resume fallback) print as ``geovla: warning: ...``."""
+    import warnings
+
+    from ..errors import GeovlaWarning
+
+    default = warnings.showwarning
+    if getattr(default, "_geovla", False):
+        return
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, GeovlaWarning):
+            print(f"geovla: warning: {message}", file=file or sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    show._geovla = True  # type: ignore[attr-defined]
+    warnings.showwarning = show
 
 
 def _os_message(exc: OSError) -> str:

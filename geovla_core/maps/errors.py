@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import warnings
 
-from geovla_core.errors import MapError
+from geovla_core.errors import GeovlaWarning, MapError
 
 __all__ = ["MapError", "MapWarning", "warn_repaired", "where"]
 
 
-class MapWarning(UserWarning):
+class MapWarning(GeovlaWarning):
     """A map was loaded but something was repaired or dropped; the message names the file and id."""
 
 

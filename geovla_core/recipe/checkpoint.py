@@ -15,6 +15,7 @@ import json
 import os
 import random
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,7 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import save_file
 
-from ..errors import GeovlaError
+from ..errors import GeovlaError, GeovlaWarning
 
 _NAME = re.compile(r"^step-(\d{8})\.safetensors$")
 
@@ -141,5 +142,41 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
 
 
 def latest_checkpoint(directory: str | Path) -> Checkpoint | None:
+    """The newest readable checkpoint. A torn or unreadable newest one (a disk that filled up, a copy cut
+    short) falls back to the previous kept checkpoint with a warning naming both; if none is readable the
+    error names the newest and says how many others were tried."""
     found = list_checkpoints(directory)
-    return load_checkpoint(found[-1]) if found else None
+    if not found:
+        return None
+    newest_error: CheckpointError | None = None
+    for path in reversed(found):
+        try:
+            ck = load_checkpoint(path)
+        except CheckpointError as exc:
+            newest_error = newest_error or exc
+            continue
+        if newest_error is not None:
+            warnings.warn(f"{newest_error}; resuming from the previous kept checkpoint {path.name} (step {ck.step}) "
+                          f"instead (delete the unreadable file to silence this)", GeovlaWarning, stacklevel=2)
+        return ck
+    assert newest_error is not None
+    more = f" (and the {len(found) - 1} older one(s) are unreadable too)" if len(found) > 1 else ""
+    raise CheckpointError(f"{newest_error}{more}; start without resume or in another output folder")
+
+
+# Settings that never change what is trained, so a resumed run may change them.
+RESUME_FREE_KEYS = frozenset({"log_every", "eval_every", "checkpoint_every", "keep_checkpoints", "save_adapter",
+                              "save_merged", "tensorboard", "progress", "data.num_workers", "distributed.backend"})
+
+
+def changed_keys(old: dict[str, Any], new: dict[str, Any], free: frozenset[str] = RESUME_FREE_KEYS) -> list[str]:
+    """Dotted keys whose value differs between two (nested) configs, logistics keys excepted."""
+    def flat(d: Any, prefix: str = "") -> dict[str, Any]:
+        if isinstance(d, dict) and d:
+            out: dict[str, Any] = {}
+            for k, v in d.items():
+                out.update(flat(v, f"{prefix}{k}."))
+            return out
+        return {prefix[:-1]: d}
+    a, b = flat(json.loads(json.dumps(old, default=str))), flat(json.loads(json.dumps(new, default=str)))
+    return sorted(k for k in set(a) | set(b) if k not in free and a.get(k) != b.get(k))

@@ -25,7 +25,7 @@ from ..seeding import isolated_rng
 from ..errors import ValidationError
 from . import distributed as D
 from . import fsdp as F
-from .checkpoint import CheckpointError, latest_checkpoint, rng_state, save_checkpoint, set_rng_state
+from .checkpoint import CheckpointError, changed_keys, latest_checkpoint, rng_state, save_checkpoint, set_rng_state
 from .config import Stage1Config, load_config
 from .data import BatchPlan, collate, image_groups, split_indices
 from .heads import ContrastiveHeads
@@ -218,6 +218,11 @@ class _Run:
         ck = latest_checkpoint(self.out / "checkpoints")
         if ck is None:
             return 0, {}
+        changed = changed_keys(ck.meta.get("config") or {}, self.cfg.to_dict())
+        if changed:
+            raise CheckpointError(f"{ck.path}: was written with another config ({', '.join(changed[:8])}"
+                                  f"{' ...' if len(changed) > 8 else ''} changed); resume with the same config, "
+                                  f"or start a new run in another output folder")
         if ck.meta.get("world_size") != self.info.world_size:
             raise CheckpointError(f"{ck.path}: written by {ck.meta.get('world_size')} processes, resuming with "
                                   f"{self.info.world_size}; resume with the same number of processes")
