@@ -33,6 +33,8 @@ class BackboneOutput:
 
     hidden_states: torch.Tensor  # (B, K, d_h)
     attention_mask: torch.Tensor  # (B, K), 1 where the token is real
+    # per-sample inputs of a decoder-side option (geovla_core.variants), else None; backbones leave it unset
+    side: dict[str, torch.Tensor] | None = None
 
     def mean_pool(self) -> torch.Tensor:
         """Mean over valid tokens: ``(B, d_h)``."""

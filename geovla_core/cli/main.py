@@ -31,6 +31,7 @@ COMMANDS: tuple[str, ...] = (
     "plan",
     "evaluate",
     "quickstart",
+    "reproduce",
 )
 
 

@@ -16,6 +16,7 @@ Because it is frozen, its hidden states can be computed once and read back from 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -247,6 +248,10 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
                                             n, int(backbone.hidden_size), key, on_batch=bar.update)
             cache_build_s = time.perf_counter() - t0
 
+    # a decoder-side option (geovla_core.variants) reads per-sample inputs besides F: computed once here
+    side_fn = getattr(decoder, "side_inputs", None)
+    side = side_fn([dataset[i] for i in range(n)]) if callable(side_fn) else None
+
     per_epoch = math.ceil(n / cfg.batch_size)
     total = cfg.max_steps or cfg.epochs * per_epoch
     optimizer = build_optimizer(named, cfg.optim)
@@ -273,6 +278,8 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
             t0 = time.perf_counter()
             feats = cache.get(idx, device) if cache is not None else _encode(planner, dataset, ctx, idx, device)
             sel = torch.tensor(idx)
+            if side is not None:
+                feats = dataclasses.replace(feats, side={k: v[sel].to(device) for k, v in side.items()})
             with autocast(device, cfg.amp):
                 loss = decoder.loss(feats, ctx.history[sel].to(device), ctx.ego[sel].to(device),
                                     ctx.command[sel].to(device), ctx.target[sel].to(device))

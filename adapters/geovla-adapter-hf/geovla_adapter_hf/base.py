@@ -240,6 +240,40 @@ class HFBackbone(nn.Module):
         total, count = self.qa_loss_terms(images, questions, answers)
         return total / count.clamp_min(1)
 
+    @torch.no_grad()
+    def generate_answers(self, images: torch.Tensor, questions: Sequence[str], max_new_tokens: int = 48) -> list[str]:
+        """Greedy answers to ``questions`` about ``images`` (one per image), decoded to text, stopping at the
+        chat template's end of turn (the probe of appendix C reads these)."""
+        self._check_batch(images, questions, "questions")
+        input_ids, mask, _ = self._batch(questions, None, add_generation_prompt=True)
+        lengths = mask.sum(1)
+        stop_ids = {int(i) for i in self._ids(self._answer_suffix.strip())[:1]} | {int(self.tokenizer.eos_token_id)}
+        new: list[list[int]] = [[] for _ in questions]
+        done = torch.zeros(len(questions), dtype=torch.bool)
+        rows = torch.arange(len(questions), device=input_ids.device)
+        for _ in range(int(max_new_tokens)):
+            width = int(lengths.max()) + 1
+            if input_ids.shape[1] < width:  # room for one more token per row (right padding)
+                pad = torch.full((len(questions), width - input_ids.shape[1]), self.tokenizer.pad_token_id,
+                                 dtype=input_ids.dtype, device=input_ids.device)
+                input_ids, mask = torch.cat([input_ids, pad], 1), torch.cat([mask, torch.zeros_like(pad)], 1)
+            hidden = self._run(images, input_ids, mask, all_layers=False).last_hidden_state
+            logits = self.model.get_output_embeddings()(hidden[rows, lengths - 1])
+            token = logits.argmax(-1)
+            for i in range(len(questions)):
+                if not done[i]:
+                    t = int(token[i])
+                    if t in stop_ids:
+                        done[i] = True
+                    else:
+                        new[i].append(t)
+            if bool(done.all()):
+                break
+            input_ids[rows, lengths] = token
+            mask[rows, lengths] = 1
+            lengths = lengths + 1
+        return [self.tokenizer.decode(ids, skip_special_tokens=True).strip() for ids in new]
+
     def lora_targets(self) -> LoraTargets:
         """Full names (relative to this backbone) of the ``nn.Linear`` layers in the vision and LLM blocks."""
         def linears(root: str) -> list[str]:
