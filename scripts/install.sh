@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 python -m pip install --quiet --upgrade pip
 python -m pip install --quiet "${GEOVLA_TORCH_SPEC:-torch==2.13.0}"
-args=(-e ".[test]")
+args=(-e ".[test,ray]")
 # plugins whose tests need their test extra (an independent oracle): geovla-plugin-nuplan's GDAL writer (pyogrio)
 with_test_extra=" plugins/geovla-plugin-nuplan/ "
 for pkg in plugins/*/ adapters/*/; do

@@ -35,6 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scorer", default="pdms", help="registered scorer name (default: pdms; also: openloop)")
     p.add_argument("--csv", help="write per-scene results to this CSV file")
     p.add_argument("--workers", type=int, default=1, help="processes for scoring (default 1)")
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where chunks of scenes are scored: local processes (default) or a Ray cluster "
+                   "(pip install \"geovla-core[ray]\"; RAY_ADDRESS picks the cluster, else a local instance)")
     p.add_argument("--cache-dir", help="on-disk cache of the agent-independent work, one per dataset")
     p.add_argument("--json", action="store_true", help="print the summary as JSON instead of the table "
                    "(undefined means are null)")
@@ -54,8 +57,12 @@ def run(args: argparse.Namespace) -> int:
     if not scenes:
         raise ScoringError(f"{args.scenes}: no scenes")
     predictions = human_predictions(scenes) if args.human else load_any_predictions(args.predictions)
-    scorer = factory(workers=args.workers, cache_dir=args.cache_dir, progress=len(scenes) > 50)
-    result = scorer.score(scenes, predictions)
+    options = {"executor": args.executor} if args.executor != "local" else {}
+    scorer = factory(workers=args.workers, cache_dir=args.cache_dir, progress=len(scenes) > 50, **options)
+    try:
+        result = scorer.score(scenes, predictions)
+    finally:
+        getattr(scorer, "close", lambda: None)()
     from ..jsonout import dumps
 
     summary = result.summary()

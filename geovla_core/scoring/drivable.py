@@ -8,6 +8,7 @@ count as drivable for DAC; a point on a polygon boundary is outside (``contains`
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,6 @@ class DrivableMap:
     drivable_idx: np.ndarray  # indices of polygons counting for DAC
     on_route_idx: np.ndarray  # lanes / lane connectors on the route
     intersection_idx: np.ndarray
-    tree: shapely.STRtree
 
     @classmethod
     def build(cls, polygons: tuple[MapPolygon, ...] | list[MapPolygon], center_xy: tuple[float, float],
@@ -54,7 +54,6 @@ class DrivableMap:
             drivable_idx=np.array([i for i, l in enumerate(layers) if l in DRIVABLE_LAYERS], dtype=np.int64),
             on_route_idx=np.array([i for i in lane_idx if tokens[i] in route], dtype=np.int64),
             intersection_idx=np.array([i for i, l in enumerate(layers) if l == "INTERSECTION"], dtype=np.int64),
-            tree=shapely.STRtree(geoms),
         )
 
     def __post_init__(self) -> None:
@@ -63,6 +62,10 @@ class DrivableMap:
         self.bounds = shapely.bounds(self.geometries).reshape(n, 4)  # (n, 4) minx, miny, maxx, maxy
         self.is_lane, self.is_drivable, self.is_route, self.is_intersection = (
             _flags(n, idx) for idx in (self.lane_idx, self.drivable_idx, self.on_route_idx, self.intersection_idx))
+
+    @functools.cached_property
+    def tree(self) -> shapely.STRtree:
+        return shapely.STRtree(self.geometries)
 
     def points_in_polygons(self, points: np.ndarray) -> np.ndarray:
         """``(..., n_polygons)`` bool: polygon ``j`` contains point ``...`` (boundary excluded)."""
@@ -91,16 +94,27 @@ class DrivableMap:
         areas[..., ONCOMING_TRAFFIC] = center[..., self.on_route_idx].sum(axis=-1) == 0
         return areas, inside
 
-    def candidate_pairs(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def candidate_pairs(self, points: np.ndarray, wanted: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(point index, polygon index)`` pairs whose bounding boxes meet: the only pairs where a polygon
-        can contain the point (the exact test is left to the caller, batched over many maps)."""
+        can contain the point (the exact test is left to the caller, batched over many maps). ``wanted``:
+        an optional ``(n_points, n_polygons)`` bool mask of the pairs the caller needs at all."""
         if len(points) == 0 or len(self.geometries) == 0:
             empty = np.empty(0, dtype=np.int64)
             return empty, empty
         x, y = points[:, 0, None], points[:, 1, None]
         b = self.bounds
         near = (x >= b[:, 0]) & (x <= b[:, 2]) & (y >= b[:, 1]) & (y <= b[:, 3])
+        if wanted is not None:
+            near &= wanted
         return np.nonzero(near)
+
+    @functools.cached_property
+    def wanted_by_point(self) -> np.ndarray:
+        """``(6, n_polygons)``: which polygons matter for each of the six box points of
+        :func:`ego_areas_of_maps` (corners: lanes and drivable polygons; centre: on-route lanes; rear axle:
+        intersections)."""
+        corner = self.is_lane | self.is_drivable
+        return np.stack([corner, corner, corner, corner, self.is_route, self.is_intersection])
 
     def in_intersection(self, points: np.ndarray) -> np.ndarray:
         """``(...)`` bool: the point lies strictly inside an INTERSECTION polygon of the map."""
@@ -135,7 +149,8 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
     for m, c, r in zip(maps, coords, rear_axle):
         boxes = c.shape[:2]
         pts = np.concatenate([c, r[..., None, :]], axis=-2).reshape(-1, 2)
-        pi, gi = m.candidate_pairs(pts)
+        wanted = np.tile(m.wanted_by_point, (boxes[0] * boxes[1], 1))
+        pi, gi = m.candidate_pairs(pts, wanted)
         pts_all.append(pts[pi])
         poly_all.append(gi + poly_off)
         flags.append(pi + box_off * _POINTS_PER_BOX)

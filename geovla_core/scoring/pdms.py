@@ -8,20 +8,19 @@ counted invalid with its reason and left out of the means; predictions for unkno
 
 Speed: scenes are scored in chunks; the proposals of a whole chunk are simulated in one batch, the
 reference work of each scene is cached (in memory and optionally on disk, :mod:`.cache`), and chunks run
-in a process pool when ``workers > 1``.
+on persistent worker processes when ``workers > 1`` or on Ray (:mod:`geovla_core.executors`).
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ..executors import Executor, LocalExecutor, get_executor
 from .cache import ReferenceCache, scene_fingerprint
 from .constants import ReferencePlannerConfig
 from .engine import PreparedScene, ProposalMetrics, aggregate, metrics_of_scenes
@@ -109,6 +108,21 @@ def _isolated(fn, keys: list, fail) -> dict:
         return out
 
 
+def _recall(memo: dict, scene: ScoringScene) -> tuple:
+    """``(prepared, reference metrics, fingerprint)`` remembered for this scene's token if the scene is the
+    same (the same object, or equal content by fingerprint, computed only when there is an entry)."""
+    entry = memo.get(scene.token)
+    if entry is None:
+        return None, None, None
+    prepared, ref, fp = entry
+    if prepared.scene is scene:
+        return prepared, ref, fp
+    fp_new = scene_fingerprint(scene)
+    if fp is None:
+        fp = scene_fingerprint(prepared.scene)
+    return (prepared, ref, fp) if fp == fp_new else (None, None, fp_new)
+
+
 def _check_finite(states: np.ndarray, what: str) -> None:
     if not np.isfinite(states).all():
         raise ScoringError(f"simulation of the {what} diverged (non-finite states; are the poses absurdly large?)")
@@ -155,8 +169,9 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
         try:
             traj = as_trajectory(job.prediction, where=f"prediction for {token}")
             proposal = agent_proposal_states(job.scene.ego, traj.poses, traj.interval_s)
-            fp = scene_fingerprint(job.scene)
-            prepared, ref = memo.get(fp, (None, None))
+            prepared, ref, fp = _recall(memo, job.scene)
+            if fp is None and cache is not None:
+                fp = scene_fingerprint(job.scene)
             prepared = prepared or PreparedScene.build(job.scene)
             if ref is None and cache is not None:
                 cached = cache.get(token, fp)
@@ -212,7 +227,8 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
                 ref, m = m.take([0]), m.take([1])
                 if cache is not None:
                     cache.put(token, fp, _reference_to_arrays(ref, ref_inputs[k]))
-            memo[fp] = (prepared, ref)
+            memo.pop(token, None)
+            memo[token] = (prepared, ref, fp)
             while len(memo) > _MEMO_SIZE:  # bounded: drop the oldest prepared scene
                 memo.pop(next(iter(memo)))
             results[k] = _scene_score(token, ref, m)
@@ -221,22 +237,33 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
     return [results[k] for k in sorted(results)]
 
 
-_WORKER_MEMO: dict = {}
+_WORKER_MEMOS: dict[str, dict] = {}  # per worker process, one memo per reference-planner config
 
 
 def _worker(args: tuple) -> list[SceneScore]:
-    jobs, cache_dir, planner = args
-    return score_chunk(jobs, cache_dir, planner, memo=_WORKER_MEMO)
+    jobs, cache_dir, planner, keep_states = args
+    memo = _WORKER_MEMOS.setdefault(repr(planner), {})
+    out = score_chunk(jobs, cache_dir, planner, memo=memo)
+    if not keep_states:  # do not ship what the caller drops
+        for s in out:
+            s.details.pop("simulated_states", None)
+    return out
 
 
 class PDMScorer:
     """NAVSIM v1.1 PDMS. ``workers``: processes (1 = in process); ``cache_dir``: on-disk reference cache
-    for this dataset; ``chunk_size``: scenes simulated per batch; ``progress``: show a tqdm bar."""
+    for this dataset; ``chunk_size``: scenes simulated per batch; ``progress``: show a tqdm bar;
+    ``executor``: ``"local"`` (default), ``"ray"`` or an :class:`~geovla_core.executors.Executor`.
+
+    Worker processes start on the first ``score()`` that needs them and stay alive (with their per-scene
+    memo) until :meth:`close` or the end of a ``with`` block; chunk ``i`` always goes to the same worker.
+    """
 
     name = "pdms"
 
-    def __init__(self, workers: int = 1, cache_dir: str | os.PathLike | None = None, chunk_size: int = 32,
-                 progress: bool = False, planner: ReferencePlannerConfig | None = None, keep_states: bool = False):
+    def __init__(self, workers: int = 1, cache_dir: str | os.PathLike | None = None, chunk_size: int = 64,
+                 progress: bool = False, planner: ReferencePlannerConfig | None = None, keep_states: bool = False,
+                 executor: str | Executor | None = None):
         if int(workers) < 1 or int(chunk_size) < 1:
             raise ScoringError(f"workers and chunk_size must be >= 1, got {workers}, {chunk_size}")
         self.workers = int(workers)
@@ -246,6 +273,30 @@ class PDMScorer:
         self.planner = planner or ReferencePlannerConfig()
         self.keep_states = keep_states
         self._memo: dict = {}
+        self._owns_executor = not isinstance(executor, Executor)
+        self._executor_spec = executor
+        self._executor: Executor | None = executor if isinstance(executor, Executor) else None
+        if isinstance(executor, str):
+            self._executor = get_executor(executor, self.workers, affinity=True)
+
+    @property
+    def executor(self) -> Executor:
+        if self._executor is None:
+            self._executor = LocalExecutor(self.workers, affinity=True)
+        return self._executor
+
+    def close(self) -> None:
+        """Stop the worker processes (a later ``score()`` starts new ones)."""
+        if self._owns_executor and self._executor is not None:
+            self._executor.close()
+            if self._executor_spec is None or self._executor_spec == "local":
+                self._executor = None
+
+    def __enter__(self) -> PDMScorer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def score(self, scenes: Iterable[ScoringScene] | Mapping[str, ScoringScene],
               predictions: Mapping[str, Any]) -> PDMSResult:
@@ -263,16 +314,16 @@ class PDMScorer:
         chunks = [jobs[i:i + self.chunk_size] for i in range(0, len(jobs), self.chunk_size)]
         out: list[SceneScore] = []
         bar = _progress(len(jobs), self.progress)
-        if self.workers == 1 or len(chunks) == 1:
+        in_process = isinstance(self.executor, LocalExecutor) and (self.workers == 1 or len(chunks) == 1)
+        if in_process:
             for chunk in chunks:
                 out.extend(score_chunk(chunk, self.cache_dir, self.planner, memo=self._memo))
                 bar.update(len(chunk))
         else:
-            ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else None)
-            with ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx) as pool:
-                for res in pool.map(_worker, [(c, self.cache_dir, self.planner) for c in chunks]):
-                    out.extend(res)
-                    bar.update(len(res))
+            tasks = [(c, self.cache_dir, self.planner, self.keep_states) for c in chunks]
+            for res in self.executor.map(_worker, tasks):
+                out.extend(res)
+                bar.update(len(res))
         bar.close()
         if not self.keep_states:
             for s in out:

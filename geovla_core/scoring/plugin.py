@@ -8,7 +8,7 @@ from ..hookspecs import hookimpl
 
 
 def build_pdms(**options: Any):
-    """``PDMScorer(workers=1, cache_dir=None, chunk_size=32, progress=False)``."""
+    """``PDMScorer(workers=1, cache_dir=None, chunk_size=64, progress=False, executor="local")``."""
     from .pdms import PDMScorer
 
     return PDMScorer(**options)

@@ -20,7 +20,8 @@ def relative_angle(ego_x: float, ego_y: float, ego_heading: float, x: float, y: 
     agent_vector = np.array([x - ego_x, y - ego_y])
     ego_vector = np.array([np.cos(ego_heading), np.sin(ego_heading)])
     with np.errstate(invalid="ignore", divide="ignore"):
-        dot = np.dot(ego_vector, agent_vector / np.linalg.norm(agent_vector))
+        # np.linalg.norm of a 1-d float vector is sqrt(x.dot(x)); written out to skip its overhead
+        dot = np.dot(ego_vector, agent_vector / np.sqrt(agent_vector.dot(agent_vector)))
         return float(np.arccos(dot))
 
 

@@ -1,0 +1,166 @@
+"""Where batch work runs: in this process, in local worker processes, or on a Ray cluster.
+
+Scene builds, Geo-QA builds and scoring hand their work to an executor as a list of independent tasks
+(``fn(task)``, both picklable) and get the results back in task order, so the output never depends on the
+executor or the number of workers:
+
+* ``LocalExecutor(workers=1)``: in this process;
+* ``LocalExecutor(workers=N)``: N worker processes that stay alive across calls (``close()`` or a ``with``
+  block ends them); with ``affinity=True`` task ``i`` of a call goes to worker ``i % N``, so a worker sees
+  the same tasks again on the next call over the same inputs and its in-process caches (the scorer's
+  per-scene memo) stay warm; without it, tasks go to whichever worker is free (uneven tasks);
+* ``RayExecutor(address=None)``: one Ray task per task, on the cluster at ``address`` (``"auto"``, a
+  ``ray://`` URL) or on a local Ray instance started for it. Ray is an optional extra:
+  ``pip install "geovla-core[ray]"``.
+
+``get_executor("local" | "ray", workers=...)`` builds one by name (the CLI's ``--executor``).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import Any
+
+from .errors import GeovlaError
+
+EXECUTORS = ("local", "ray")
+
+
+class ExecutorError(GeovlaError):
+    """An executor that cannot run (an unknown name, Ray not installed or not reachable)."""
+
+
+class Executor:
+    """``map(fn, tasks)`` -> results in task order; ``close()`` frees what the executor holds."""
+
+    name = "executor"
+
+    def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[Any]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _mp_context():
+    # fork starts workers in milliseconds and shares the imported modules; spawn where fork is unsafe
+    return multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+
+
+class LocalExecutor(Executor):
+    """In process (``workers=1``) or on ``workers`` persistent processes with task affinity."""
+
+    name = "local"
+
+    def __init__(self, workers: int = 1, affinity: bool = False):
+        if int(workers) < 1:
+            raise ExecutorError(f"workers must be >= 1, got {workers}")
+        self.workers = int(workers)
+        self.affinity = affinity
+        self._pools: list[ProcessPoolExecutor] = []
+        self._pid = os.getpid()
+
+    def _ensure_pools(self) -> list[ProcessPoolExecutor]:
+        if self._pools and self._pid != os.getpid():  # inherited through a fork: not ours to use
+            self._pools = []
+        if not self._pools:
+            self._pid = os.getpid()
+            ctx = _mp_context()
+            if self.affinity:
+                self._pools = [ProcessPoolExecutor(max_workers=1, mp_context=ctx) for _ in range(self.workers)]
+            else:
+                self._pools = [ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)]
+        return self._pools
+
+    def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[Any]:
+        tasks = list(tasks)
+        if self.workers == 1 or len(tasks) <= 1:
+            return (fn(t) for t in tasks)
+        pools = self._ensure_pools()
+        futures: list[Future] = [pools[i % len(pools)].submit(fn, t) for i, t in enumerate(tasks)]
+        return _in_order(futures)
+
+    def close(self) -> None:
+        pools, self._pools = self._pools, []
+        if self._pid == os.getpid():
+            for p in pools:
+                p.shutdown(wait=True, cancel_futures=True)
+
+    def __del__(self) -> None:  # an executor dropped without close() must not leave processes behind
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
+
+
+def _in_order(futures: list[Future]) -> Iterator[Any]:
+    try:
+        for f in futures:
+            yield f.result()
+    finally:
+        for f in futures:
+            f.cancel()
+
+
+class RayExecutor(Executor):
+    """One Ray task per task; ``address`` as ``ray.init`` takes it (None: a local instance).
+
+    ``ray.init`` is called only when Ray is not initialised yet, and ``close()`` shuts down only an
+    instance this executor started.
+    """
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, num_cpus: int | None = None):
+        try:
+            import ray
+        except ImportError:
+            raise ExecutorError('the ray executor needs Ray: pip install "geovla-core[ray]"') from None
+        self._ray = ray
+        self._started = False
+        if not ray.is_initialized():
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            if address is None and num_cpus is not None:
+                kwargs["num_cpus"] = int(num_cpus)
+            try:
+                ray.init(address=address, **kwargs)
+            except Exception as exc:  # noqa: BLE001 - any connection problem becomes one clear line
+                raise ExecutorError(f"could not start or reach Ray at {address or 'a local instance'}: {exc}") from None
+            self._started = True
+        self._remote: dict[Callable, Any] = {}
+
+    def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[Any]:
+        remote = self._remote.get(fn)
+        if remote is None:
+            remote = self._remote[fn] = self._ray.remote(fn)
+        refs = [remote.remote(t) for t in tasks]
+        return (self._ray.get(r) for r in refs)
+
+    def close(self) -> None:
+        if self._started and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._started = False
+
+
+def get_executor(name: str = "local", workers: int = 1, address: str | None = None,
+                 affinity: bool = False) -> Executor:
+    """An executor by name: ``local`` (``workers`` processes) or ``ray`` (``address``: a cluster, else
+    ``RAY_ADDRESS`` or a local instance with ``workers`` CPUs)."""
+    if name == "local":
+        return LocalExecutor(workers, affinity=affinity)
+    if name == "ray":
+        return RayExecutor(address=address, num_cpus=workers if address is None and workers > 1 else None)
+    raise ExecutorError(f"unknown executor {name!r}; choose one of {', '.join(EXECUTORS)}")
+
+
+def run_all(executor: Executor, fn: Callable[[Any], Any], tasks: Iterable[Any]) -> list[Any]:
+    return list(executor.map(fn, list(tasks)))

@@ -1,0 +1,56 @@
+"""Executors: results in task order, persistent local workers with task affinity, clear errors."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from geovla_core.executors import ExecutorError, LocalExecutor, get_executor
+
+
+def _pid_and_square(x: int) -> tuple[int, int]:
+    return os.getpid(), x * x
+
+
+def _boom(x: int) -> int:
+    if x == 3:
+        raise ValueError("task 3 failed")
+    return x
+
+
+def test_in_process_executor_keeps_order():
+    ex = LocalExecutor(1)
+    got = list(ex.map(_pid_and_square, range(5)))
+    assert [v for _, v in got] == [0, 1, 4, 9, 16]
+    assert {p for p, _ in got} == {os.getpid()}
+
+
+def test_local_workers_persist_across_calls_with_affinity():
+    with LocalExecutor(2, affinity=True) as ex:
+        first = list(ex.map(_pid_and_square, range(6)))
+        second = list(ex.map(_pid_and_square, range(6)))
+    assert [v for _, v in first] == [x * x for x in range(6)]
+    pids = [p for p, _ in first]
+    assert os.getpid() not in pids and len(set(pids)) == 2
+    assert pids[0] == pids[2] == pids[4] and pids[1] == pids[3] == pids[5]  # task i -> worker i % 2
+    assert [p for p, _ in second] == pids  # the same processes, the same assignment
+
+
+def test_close_ends_the_workers_and_a_later_call_starts_new_ones():
+    ex = LocalExecutor(2)
+    pids = {p for p, _ in ex.map(_pid_and_square, range(4))}
+    ex.close()
+    again = {p for p, _ in ex.map(_pid_and_square, range(4))}
+    ex.close()
+    assert pids and again and not pids & again
+
+
+def test_a_failing_task_raises_in_the_caller():
+    with LocalExecutor(2) as ex, pytest.raises(ValueError, match="task 3 failed"):
+        list(ex.map(_boom, range(6)))
+
+
+def test_unknown_executor_is_a_clear_error():
+    with pytest.raises(ExecutorError, match="unknown executor 'spark'.*local, ray"):
+        get_executor("spark")

@@ -1,0 +1,54 @@
+"""``--executor ray`` on a local Ray instance started here: results byte-identical to the local executor.
+
+Ray is installed by ``scripts/install.sh`` (the ``geovla-core[ray]`` extra), so this runs in CI; one Ray
+instance (2 CPUs) serves every test of the module (``ray.init`` takes a few seconds).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gzip
+import json
+from pathlib import Path
+
+import pytest
+import ray
+
+from geovla_core.executors import RayExecutor
+from geovla_core.scoring import PDMScorer, scene_from_dict
+
+FIXTURES = Path(__file__).resolve().parent / "data" / "navsim-fixtures" / "scenes.jsonl.gz"
+
+
+@pytest.fixture(scope="module")
+def ray_instance():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
+def _scenes(n: int):
+    with gzip.open(FIXTURES, "rt", encoding="utf-8") as f:
+        base = [scene_from_dict(json.loads(line)["scene"]) for line in f if line.strip()]
+    scenes = [dataclasses.replace(base[i % len(base)], token=f"{base[i % len(base)].token}#{i}") for i in range(n)]
+    preds = {s.token: {"poses": s.agent_trajectory.tolist(), "interval_length": 0.5} for s in scenes}
+    preds[scenes[7].token] = {"poses": [[1e200, 1e200, 0.0]] * 8, "interval_length": 0.5}  # one invalid scene
+    del preds[scenes[11].token]  # and one missing
+    return scenes, preds
+
+
+def test_scoring_on_ray_is_byte_identical_to_local(ray_instance, tmp_path):
+    scenes, preds = _scenes(90)
+    local = PDMScorer(chunk_size=16).score(scenes, preds)
+    with PDMScorer(chunk_size=16, executor=RayExecutor()) as scorer:
+        on_ray = scorer.score(scenes, preds)
+        again = scorer.score(scenes, preds)  # the executor serves more than one call
+    local.to_csv(tmp_path / "local.csv")
+    on_ray.to_csv(tmp_path / "ray.csv")
+    again.to_csv(tmp_path / "again.csv")
+    assert (tmp_path / "local.csv").read_bytes() == (tmp_path / "ray.csv").read_bytes() == (tmp_path / "again.csv").read_bytes()
+    assert local.summary()["n_invalid"] == 2
+    assert json.dumps(local.summary(), sort_keys=True) == json.dumps(on_ray.summary(), sort_keys=True)
+    assert ray.is_initialized()  # an executor that did not start Ray leaves it running
