@@ -7,12 +7,11 @@ cd "$(dirname "$0")/.."
 python -m pip install --quiet --upgrade pip
 python -m pip install --quiet "${GEOVLA_TORCH_SPEC:-torch==2.13.0}"
 args=(-e ".[test,ray]")
-# plugins whose tests need their test extra (an independent oracle): geovla-plugin-nuplan's GDAL writer (pyogrio)
-with_test_extra=" plugins/geovla-plugin-nuplan/ "
+# every package with a [test] extra gets it (independent oracles such as pyxodr, pyogrio's GDAL writer),
+# so the README's test command skips no test that an install would enable
 for pkg in plugins/*/ adapters/*/; do
-  if [ -f "$pkg/pyproject.toml" ]; then
-    if [[ "$with_test_extra" == *" $pkg "* ]]; then args+=(-e "${pkg}[test]"); else args+=(-e "$pkg"); fi
-  fi
+  [ -f "$pkg/pyproject.toml" ] || continue
+  if grep -qE '^test[[:space:]]*=' "$pkg/pyproject.toml"; then args+=(-e "${pkg}[test]"); else args+=(-e "$pkg"); fi
 done
 python -m pip install --quiet "${args[@]}"
 echo "installed: geovla-core and ${#args[@]} editable packages in total"
