@@ -15,15 +15,15 @@ eval:
   figures: 4                 # turning / curved scenes in the qualitative figure
   bootstrap_draws: 2000
 qa:
-  n: 1000                    # per kind: static and dynamic Geo-QA at equal scale (Table 3)
-  probe_n: 100               # held-out Geo-QA per kind (from the held-out maps' scenes) for the probe
+  n: 3000                    # per kind: static and dynamic Geo-QA at equal scale (Table 3)
+  probe_n: 50                # held-out Geo-QA per kind (from the held-out maps' scenes) for the probe
   probe_max_new_tokens: 48
 backbone:
   name: llava
   tokenizer_corpus: 500
   tiny: {image_size: 64, patch_size: 8, vision_hidden: 64, llm_hidden: 96, layers: 2, vocab_size: 768}
 pretrain:
-  epochs: 6
+  epochs: 4
   device: cpu
   checkpoint_every: 0
   tensorboard: false

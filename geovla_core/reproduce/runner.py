@@ -108,7 +108,8 @@ def needed_runs(tables: Sequence[str], cfg: Any) -> list[Run]:
                 for condition, variant in rows:
                     r = Run(planner, condition, variant, int(seed))
                     runs.setdefault(r.key, r)
-    return list(runs.values())
+    # the decoder-side variants (Table 2 only) last: the other tables need none of them
+    return sorted(runs.values(), key=lambda r: r.variant != "none")
 
 
 class Reproduction:
@@ -393,15 +394,20 @@ def reproduce(cfg: Any, which: str = "all", log: Callable[[str], None] = print) 
     done = sum(1 for r in runs if (rep.store.get(r.key) or {}).get("fingerprint") == rep.fingerprint(r))
     log(f"{len(runs)} stage-2 runs ({done} already finished) and {len(probes)} probe runs; output {rep.out}")
     results: dict[str, dict[str, Any]] = {}
+    probe_runs: dict[str, list[dict[str, Any]]] = {}
     with tqdm(total=len(runs) + len(probes), desc="reproduce", unit="run", initial=0) as bar:
-        for r in runs:
+        plain = [r for r in runs if r.variant == "none"]
+        for r in plain:
             bar.set_postfix_str(r.key)
             results[r.key] = rep.run(r)
             bar.update(1)
-        probe_runs: dict[str, list[dict[str, Any]]] = {}
-        for condition, seed in probes:
+        for condition, seed in probes:  # before the Table 2 variants, which no other table needs
             bar.set_postfix_str(f"probe {condition} s{seed}")
             probe_runs.setdefault(condition, []).append(rep.probe_run(condition, seed))
+            bar.update(1)
+        for r in runs[len(plain):]:
+            bar.set_postfix_str(r.key)
+            results[r.key] = rep.run(r)
             bar.update(1)
 
     draws = int(cfg.eval.bootstrap_draws)
