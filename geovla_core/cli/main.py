@@ -28,6 +28,7 @@ COMMANDS: tuple[str, ...] = (
     "scenes",
     "pretrain",
     "finetune",
+    "rl",
     "plan",
     "evaluate",
     "quickstart",
