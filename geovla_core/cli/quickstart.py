@@ -4,6 +4,15 @@ from __future__ import annotations
 
 import argparse
 
+WHAT_THE_TABLE_SHOWS = """\
+What this table shows: the whole method ran end to end on the bundled maps (scenes -> Geo-QA -> stage 1 ->
+stage 2 for each planner with and without Geo-VLA, identical settings -> NAVSIM v1.1 PDM score), and each
+row's PDMS minus constant velocity with a 95 % interval over the scored scenes.
+What it does not show: whether Geo-VLA helps. It is one training seed of a tiny random backbone with a
+small stage 1; seed-to-seed changes of a few PDMS are larger than the Geo-VLA minus baseline differences
+measured at this size, and the intervals above cover scenes only, not seeds. For that comparison run
+`geovla reproduce table1` (3 seeds, paired intervals over scenes and seeds; see docs/experiments/)."""
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -31,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
         print()
     print(f"Maps held out of training, {result.eval_scenes} scenes, NAVSIM v1.1 PDM score (percent):")
     print(result.table())
+    print()
+    print(WHAT_THE_TABLE_SHOWS)
     print()
     s1 = result.stage1
     print(f"Stage 1 (held-out Geo-QA): before {s1['before']}  after {s1['after']}")

@@ -69,8 +69,14 @@ def draw_qualitative(dataset: Any, tokens: Sequence[str], methods: Mapping[str, 
 
     from ..scenes.bev import draw_map_ego
 
-    by_token = {dataset.scene(i, load_image=False).token: i for i in range(len(dataset))}
-    rows = [by_token[t] for t in tokens if t in by_token]
+    wanted, rows_by = set(tokens), {}
+    for i in range(len(dataset)):
+        t = dataset.scene(i, load_image=False).token
+        if t in wanted:
+            rows_by[t] = i
+            if len(rows_by) == len(wanted):
+                break
+    rows = [rows_by[t] for t in tokens if t in rows_by]
     if not rows:
         return None
     colours = ["#1f77b4", "#d62728", "#9467bd", "#8c564b"]
