@@ -34,10 +34,14 @@ def box_coords(centers: np.ndarray, headings: np.ndarray, half_length: float | n
     """``(..., 5, 2)``: FL, RL, RR, FR corners and the centre of boxes around ``centers``."""
     out = np.empty(headings.shape + (5, 2))
     out[..., CENTER, :] = centers
-    out[..., FRONT_LEFT, :] = translate_lon_lat(centers, headings, half_length, half_width)
-    out[..., REAR_LEFT, :] = translate_lon_lat(centers, headings, -half_length, half_width)
-    out[..., REAR_RIGHT, :] = translate_lon_lat(centers, headings, -half_length, -half_width)
-    out[..., FRONT_RIGHT, :] = translate_lon_lat(centers, headings, half_length, -half_width)
+    # translate_lon_lat's terms for the four corners, with the four trigonometric values computed once
+    cos_lat, sin_lat = np.cos(headings + _HALF_PI), np.sin(headings + _HALF_PI)
+    cos_lon, sin_lon = np.cos(headings), np.sin(headings)
+    cx, cy = centers[..., 0], centers[..., 1]
+    for corner, lon, lat in ((FRONT_LEFT, half_length, half_width), (REAR_LEFT, -half_length, half_width),
+                             (REAR_RIGHT, -half_length, -half_width), (FRONT_RIGHT, half_length, -half_width)):
+        out[..., corner, 0] = cx + ((lat * cos_lat) + (lon * cos_lon))
+        out[..., corner, 1] = cy + ((lat * sin_lat) + (lon * sin_lon))
     return out
 
 

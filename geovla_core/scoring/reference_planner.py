@@ -225,13 +225,15 @@ class ProposalGenerator:
             entries = entries[shapely.intersects(obs.entry_polygons[entries], self._corridor_of(lat, rows[0]))]
         obj_progress = path.project(obs.entry_centroids[entries]) if len(entries) else np.empty(0)
         row_values = np.zeros(3)  # one row for all proposals of the path: unset fields carry over (quirk)
-        for r in rows:
+        ego_polys = None
+        for i, r in enumerate(rows):
             ego_progress = self.idm[r, t - 1, PROGRESS]
             ahead = obj_progress > ego_progress
             if ahead.any():
                 cand = entries[ahead]
-                ego_poly = polygons(ego_coords(self.states[r, t - 1, :3][None, None]))[0, 0]
-                dist = shapely.distance(ego_poly, obs.entry_polygons[cand])
+                if ego_polys is None:  # the boxes of all rows at once (same polygons as one by one)
+                    ego_polys = polygons(ego_coords(self.states[rows, t - 1, :3][None]))[0]
+                dist = shapely.distance(ego_polys[i], obs.entry_polygons[cand])
                 j = int(np.argmin(dist))
                 row_values[PROGRESS] = ego_progress + dist[j]
                 track = obs.entry_track[cand[j]]
