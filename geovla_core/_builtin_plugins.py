@@ -5,6 +5,8 @@ listed by ``geovla plugins``), but needs no entry point and no ``geovla_api`` de
 """
 
 BUILTIN_PLUGINS: tuple[str, ...] = (
+    "geovla_core.maps.formats.commonroad.plugin",  # the bundled sample maps are readable by the core alone
+    "geovla_core.maps.formats.opendrive.plugin",
     "geovla_core.qa.plugin",
     "geovla_core.scoring.plugin",
 )

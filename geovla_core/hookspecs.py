@@ -19,7 +19,7 @@ exposed through an entry point in its ``pyproject.toml``::
     [project.entry-points.geovla]
     my_planner = "my_package.plugin"
 
-The built-in scorers, map readers and Geo-QA generators are registered through these same hooks
+The built-in scorers, map readers (CommonRoad, OpenDRIVE) and Geo-QA generators are registered through these same hooks
 (see ``geovla_core/_builtin_plugins.py``).
 """
 
@@ -100,7 +100,8 @@ def geovla_register_map_sources(register: Register) -> None:
     Arguments:
         register: ``register(name: str, source, *, description: str = "")``. ``source`` has
             ``suffixes: tuple[str, ...]``, ``can_load(path) -> bool`` and ``load(path) -> RoadMap``,
-            and may have ``load_tracks(path) -> list[LoggedTrack]`` for logged traffic.
+            and may have ``load_tracks(path) -> list[LoggedTrack]`` for logged traffic and
+            ``sample_maps() -> list[Path]`` for sample maps it ships (scene building uses them with the core's).
 
     Returns: nothing.
 

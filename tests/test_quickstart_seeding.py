@@ -4,6 +4,7 @@ seeded generators), and a rerun of the same config gives the same table."""
 
 from __future__ import annotations
 
+import pytest
 from omegaconf import OmegaConf
 
 from geovla_core.quickstart.pipeline import load_quickstart_config, run_quickstart
@@ -23,6 +24,7 @@ def _rows(tmp_path, name, qa_n):
     return {r.method: r for r in result.rows}
 
 
+@pytest.mark.requires_plugins("hf", "dynvla")  # the quickstart's backbone and planner
 def test_baseline_rows_do_not_depend_on_the_geoqa_size(tmp_path):
     small, large = _rows(tmp_path, "a", 40), _rows(tmp_path, "b", 80)
     assert small["DynVLA"].scene_scores == large["DynVLA"].scene_scores

@@ -33,8 +33,11 @@ MAX_ATTEMPTS = 25
 
 
 def bundled_map_files() -> list[Path]:
-    """The sample maps shipped with geovla-core, sorted."""
-    return sorted(p for p in bundled_maps_dir().rglob("*") if p.suffix.lower() in MAP_SUFFIXES)
+    """The sample maps shipped with geovla-core and with the installed map-source plugins (Lanelet2's),
+    ordered by (format folder, file name)."""
+    from geovla_core.maps.samples import installed_sample_maps
+
+    return [p for p in installed_sample_maps() if p.suffix.lower() in MAP_SUFFIXES]
 
 
 @dataclass

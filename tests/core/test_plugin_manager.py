@@ -111,6 +111,8 @@ def test_entry_point_isolation_with_faked_metadata(manager, monkeypatch):
     """Discovery without installing: fake importlib.metadata.entry_points."""
     import importlib.metadata as md
 
+    monkeypatch.delenv("GEOVLA_DISABLE_PLUGIN_AUTOLOAD", raising=False)  # the switch under test is off here
+
     good = make_plugin("fake_good", geovla_register_planners=planners("from-ep"))
     good.geovla_api = ">=1.0,<2"
 

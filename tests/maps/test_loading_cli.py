@@ -72,7 +72,7 @@ def test_load_map_dispatches_by_suffix(registered, tmp_path):
 def test_unsupported_format_lists_known_sources(registered, tmp_path):
     f = tmp_path / "x.kml"
     f.write_text("<kml/>")
-    with pytest.raises(MapError, match=r"x\.kml: unsupported map format; known map sources: straightjson \(\.road\.json\)"):
+    with pytest.raises(MapError, match=r"x\.kml: unsupported map format; known map sources: commonroad \(\.xml\), opendrive \(\.xodr\), straightjson \(\.road\.json\)"):
         load_map(f)
     with pytest.raises(MapError, match="no such map file"):
         load_map(tmp_path / "missing.xml")
@@ -99,7 +99,7 @@ def test_cli_info_and_plot(registered, tmp_path, capsys):
 
 def test_bundled_samples_are_present():
     names = {p.name for p in sample_maps()}
-    assert {"USA_US101-4_1_T-1.xml", "mapping_example.osm", "simple_4way_intersection.xodr"} <= names
+    assert {"USA_US101-4_1_T-1.xml", "simple_4way_intersection.xodr"} <= names
     assert sample_map("USA_Peach-4_8_T-1").name == "USA_Peach-4_8_T-1.xml"
     with pytest.raises(MapError, match="no bundled sample map"):
         sample_map("nope")

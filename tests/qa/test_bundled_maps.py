@@ -1,6 +1,6 @@
 """Answers on the bundled OpenDRIVE sample maps match what the .xodr files say (read by hand).
 
-Needs the OpenDRIVE map-source plugin (plugins/geovla-plugin-opendrive); skipped without it.
+Reads them with the core's built-in OpenDRIVE reader.
 """
 
 from __future__ import annotations
@@ -14,10 +14,6 @@ from geovla_core.maps.samples import sample_map
 from geovla_core.plugins import get_registry
 from geovla_core.qa.probe import score_answer
 from geovla_core.qa.scene import QAScene
-
-pytestmark = pytest.mark.skipif("opendrive" not in get_registry("map_source"),
-                                reason="the OpenDRIVE map source plugin is not installed")
-
 
 def scene_on(name: str, lane_id: str, s: float) -> QAScene:
     from geovla_core.maps import load_map

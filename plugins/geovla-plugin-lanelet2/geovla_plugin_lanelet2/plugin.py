@@ -28,6 +28,12 @@ class Lanelet2Source:
         self.location = location
         self.participant = participant
 
+    def sample_maps(self) -> list[Path]:
+        """The sample map this plugin ships (package data, see ``data/PROVENANCE.md``)."""
+        from importlib.resources import files
+
+        return [Path(str(files("geovla_plugin_lanelet2") / "data" / "mapping_example.osm"))]
+
     def can_load(self, path: str | Path) -> bool:
         """True for OSM XML files whose first kilobytes contain ``<osm``."""
         return head_contains(path, b"<osm")

@@ -13,7 +13,7 @@ from geovla_plugin_lanelet2 import Lanelet2Source
 
 from geovla_core.maps import LineType, MapWarning, RoadMap
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "geovla_plugin_lanelet2" / "data"  # the package data
 OSM = DATA / "mapping_example.osm"
 
 

@@ -29,7 +29,7 @@ _spec = importlib.util.spec_from_file_location("_l2_osm_builder", Path(__file__)
 builder = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(builder)  # type: ignore[union-attr]
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "geovla_plugin_lanelet2" / "data"  # the package data
 
 
 @pytest.fixture(scope="module")

@@ -38,7 +38,7 @@ class ReCogDriveConfig(DecoderConfig):
     noise_repeats: int = 1  # (timestep, noise) draws per sample and training step, sharing its context
     sample_seed: int = 0  # initial DDIM noise is drawn from this seed, so inference is deterministic
     # scale of the initial noise x_T: 1.0 is the standard DDIM draw; 0.0 starts at the prior mean (x_T = 0)
-    # (docs/experiments/2026-12-15-recogdrive-initial-noise.md)
+    # (docs/experiments/2026-12-15-quickstart-settings.md)
     initial_noise_scale: float = 1.0
     target_ranges: tuple[tuple[float, float], ...] = TARGET_RANGES
     history_scale: float = 10.0

@@ -21,7 +21,7 @@ import numpy as np
 from lxml import etree
 
 from geovla_core.errors import MapError
-from geovla_plugin_opendrive._xml import Ctx
+from geovla_core.maps.formats.opendrive._xml import Ctx
 
 __all__ = ["ReferenceLine", "Segment", "read_plan_view"]
 

@@ -15,7 +15,7 @@ beyond it, possibly behind border strips, and a road border otherwise. When mark
 Roads inside a junction (``junction != -1``) give lanes with ``in_intersection`` and one
 :class:`Intersection` per junction (member lanes, incoming lanes per incoming road; its polygon
 is the union of its lanes, filled in by the map). Objects of type ``crosswalk`` become
-:class:`Crosswalk` polygons (:mod:`geovla_plugin_opendrive.objects`).
+:class:`Crosswalk` polygons (:mod:`geovla_core.maps.formats.opendrive.objects`).
 """
 
 from __future__ import annotations
@@ -34,9 +34,9 @@ from geovla_core.maps import (
     MapWarning,
     RoadMap,
 )
-from geovla_plugin_opendrive._xml import Ctx, parse_root
-from geovla_plugin_opendrive.objects import read_crosswalks
-from geovla_plugin_opendrive.roads import (
+from geovla_core.maps.formats.opendrive._xml import Ctx, parse_root
+from geovla_core.maps.formats.opendrive.objects import read_crosswalks
+from geovla_core.maps.formats.opendrive.roads import (
     KEPT_TYPES,
     RoadRec,
     SectionRec,
@@ -44,7 +44,7 @@ from geovla_plugin_opendrive.roads import (
     read_road,
     sample_section,
 )
-from geovla_plugin_opendrive.topology import (
+from geovla_core.maps.formats.opendrive.topology import (
     Connection,
     check_references,
     collect_contacts,

@@ -11,14 +11,15 @@ import warnings
 from pathlib import Path
 
 import pytest
-from geovla_plugin_opendrive import read_opendrive
+from geovla_core.maps import sample_map
+from geovla_core.maps.formats.opendrive import read_opendrive
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from geovla_core.errors import MapError
 from geovla_core.maps import MapWarning, RoadMap
 
-DATA = Path(__file__).parent / "data"
+DATA = sample_map("e6mini.xodr").parent  # the OpenDRIVE samples bundled with geovla-core
 ROAD = """<road id="{rid}" junction="-1" length="30">{link}
   <planView><geometry s="0" x="{x}" y="0" hdg="0" length="30">{geom}</geometry></planView>
   <lanes><laneSection s="0">{left}<center><lane id="0" type="none"/></center>

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from geovla_plugin_commonroad import CommonRoadSource, read_roadmap, read_tracks
+from geovla_core.maps.formats.commonroad import CommonRoadSource, read_roadmap, read_tracks
 
 from geovla_core.maps import (
     LineType,

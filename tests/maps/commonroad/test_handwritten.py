@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from geovla_plugin_commonroad import read_roadmap, read_tracks
+from geovla_core.maps.formats.commonroad import read_roadmap, read_tracks
 
 from geovla_core.cli.main import main
 from geovla_core.maps import (
@@ -130,12 +130,13 @@ def test_unknown_elements_and_self_intersection_warn_with_ids(cr, write_xml):
 
 
 def test_through_the_hook_and_cli(cr, write_xml, monkeypatch, capsys, samples, tmp_path):
-    import geovla_plugin_commonroad.plugin as plugin_module
-
+    """Built in: with every entry-point plugin off, the core registers the reader through the ordinary hook."""
     monkeypatch.setenv("GEOVLA_DISABLE_PLUGIN_AUTOLOAD", "1")
     reset_plugin_manager()
     try:
-        get_plugin_manager().register(plugin_module, "commonroad-under-test")
+        manager = get_plugin_manager()
+        assert "commonroad" in manager.registry("map_source")
+        assert manager.records["geovla_core.maps.formats.commonroad.plugin"].registered["map_source"] == ["commonroad"]
         p = write_xml(_two_lane_road(cr))
         assert len(load_map(p).lanes) == 4 and len(load_tracks(p)) == 1
         for name, path in samples.items():
@@ -145,7 +146,6 @@ def test_through_the_hook_and_cli(cr, write_xml, monkeypatch, capsys, samples, t
         assert (tmp_path / "z.png").stat().st_size > 1000
     finally:
         reset_plugin_manager()
-    assert plugin_module.geovla_api == ">=1.0,<2"
 
 
 def test_crosswalk_lanelets_become_crosswalks(cr, write_xml):

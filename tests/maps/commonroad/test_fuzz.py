@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 import warnings
 
-from geovla_plugin_commonroad import read_roadmap, read_tracks
+from geovla_core.maps.formats.commonroad import read_roadmap, read_tracks
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

@@ -11,7 +11,7 @@ geovla_api = ">=1.0,<2"
 
 
 class OpenDriveSource:
-    """Reads ASAM OpenDRIVE 1.4-1.8 ``.xodr`` files (see :mod:`geovla_plugin_opendrive.build`).
+    """Reads ASAM OpenDRIVE 1.4-1.8 ``.xodr`` files (see :mod:`geovla_core.maps.formats.opendrive.build`).
 
     ``resolution`` is the sampling step (m) of lane centerlines and boundaries along the reference
     line; the geometry itself is evaluated exactly at each sample.
@@ -30,7 +30,7 @@ class OpenDriveSource:
         return head_contains(path, b"<OpenDRIVE")
 
     def load(self, path: str | Path) -> RoadMap:
-        from geovla_plugin_opendrive.build import read_opendrive
+        from geovla_core.maps.formats.opendrive.build import read_opendrive
 
         return read_opendrive(Path(path), self.resolution)
 

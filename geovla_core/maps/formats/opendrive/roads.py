@@ -17,8 +17,8 @@ import numpy as np
 from lxml import etree
 
 from geovla_core.errors import MapError
-from geovla_plugin_opendrive._xml import Ctx
-from geovla_plugin_opendrive.planview import ReferenceLine, read_plan_view
+from geovla_core.maps.formats.opendrive._xml import Ctx
+from geovla_core.maps.formats.opendrive.planview import ReferenceLine, read_plan_view
 
 __all__ = ["LaneRec", "Link", "RoadRec", "SectionGeometry", "SectionRec", "read_road", "sample_section"]
 

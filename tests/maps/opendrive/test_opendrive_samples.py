@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from geovla_plugin_opendrive import OpenDriveSource, read_opendrive
-from geovla_plugin_opendrive._xml import Ctx
-from geovla_plugin_opendrive.roads import read_road
+from geovla_core.maps import sample_map
+from geovla_core.maps.formats.opendrive import OpenDriveSource, read_opendrive
+from geovla_core.maps.formats.opendrive._xml import Ctx
+from geovla_core.maps.formats.opendrive.roads import read_road
 from lxml import etree
 
 from geovla_core.maps import LineType, RoadMap
@@ -21,7 +22,7 @@ from geovla_core.maps.junctions import (
 )
 from geovla_core.maps.shape import road_shape_ahead
 
-DATA = Path(__file__).parent / "data"
+DATA = sample_map("e6mini.xodr").parent  # the OpenDRIVE samples bundled with geovla-core
 FILES = sorted(DATA.glob("*.xodr"))
 
 _CACHE: dict[str, RoadMap] = {}

@@ -15,8 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from geovla_core.errors import MapError
-from geovla_plugin_opendrive._xml import Ctx
-from geovla_plugin_opendrive.roads import RoadRec
+from geovla_core.maps.formats.opendrive._xml import Ctx
+from geovla_core.maps.formats.opendrive.roads import RoadRec
 
 __all__ = ["Connection", "End", "check_references", "collect_contacts", "forward", "lateral_neighbours", "orient"]
 

@@ -1,4 +1,4 @@
-"""geovla map source for CommonRoad XML (2020a and 2018b), written on lxml."""
+"""CommonRoad XML (2020a and 2018b) map source on lxml, built into geovla-core (docs/map-formats/commonroad.md)."""
 
 from .lanelets import read_roadmap
 from .obstacles import read_tracks

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from geovla_plugin_opendrive import read_opendrive
+from geovla_core.maps.formats.opendrive import read_opendrive
 from scipy.integrate import quad
 
 from geovla_core.maps import LineType

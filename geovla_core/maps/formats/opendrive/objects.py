@@ -14,8 +14,8 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from geovla_core.maps import Crosswalk, MapWarning
-from geovla_plugin_opendrive._xml import Ctx
-from geovla_plugin_opendrive.roads import RoadRec
+from geovla_core.maps.formats.opendrive._xml import Ctx
+from geovla_core.maps.formats.opendrive.roads import RoadRec
 
 __all__ = ["read_crosswalks"]
 
