@@ -10,22 +10,8 @@ average-pooled to 16x32), ``tower`` (the tiny random CLIP tower, 4x4 grid pool) 
 dict (numbers standardised per category and field, everything else one-hot, plus the category): an
 oracle that knows exactly what the answer states.
 
-Measured on ``geovla qa build --n 3000 --seed 0`` of 2000 bundled-map scenes (1,667 images), 600 steps,
-1 thread (27 s in all), and on the 12,000-sample set of pretrain_tiny.py (7,453 images; 2000 steps in
-brackets):
-
-    image | text          3,000 samples: i2t (chance .021)  within (.099)   12,000: i2t (.017)     within (.082)
-    truth | truth                        .797               .797                  .793               .793
-    truth | text path                    .617               .617                  .648               .648
-    pixels | truth                       .059               .230                  .074 (.102)        .203 (.273)
-    tower | truth                        .086               .227                  .094 (.078)        .211 (.293)
-    pixels | text path                   .066               .219                  .051               .184
-    tower | text path                    .059               .211                  .070 (.074)        .176 (.262)
-
-So the tiny random text path already tells the answers apart (.62-.65 against a perfect image side), while
-even a perfect text side lets images reach only ~.23-.29 within category: what a few thousand rendered
-views teach about the map facts is the limit, not the text encoder. Training the whole tower against the
-truth side (not in this script) gave the same (.28 at 1200 steps on the 7,454 images).
+What it measured (the tiny random text path retrieves .62-.65 against a perfect image side; images reach
+only ~.23-.29 against a perfect text side): docs/experiments/2026-12-14-retrieval-decomposition.md.
 """
 
 from __future__ import annotations

@@ -25,37 +25,26 @@ backbone:                  # a tiny random LLaVA-style backbone (geovla-adapter-
   name: llava
   tokenizer_corpus: 500     # static + dynamic Geo-QA texts per kind for the tokenizer, drawn apart from qa.n
   tiny: {seed: 0, image_size: 64, patch_size: 8, vision_hidden: 64, llm_hidden: 96, layers: 2, vocab_size: 768}
-pretrain:                  # stage 1 (Geo-VLA only); ~3 min on 1 CPU thread (measured: examples/pretrain_tiny.py)
-  epochs: 6                # still improving at 3 epochs (QA loss 5.0 at 3 epochs of lr 5e-4, 1.2 after these 6)
+pretrain:                  # stage 1 (Geo-VLA only); ~3 min on 1 CPU thread
+  epochs: 6                # still improving at 3 (docs/experiments/2026-12-15-quickstart-settings.md)
   device: cpu
   checkpoint_every: 0
   tensorboard: false
   lora: {rank: 16, alpha: 32}
-  # MLP heads on standardised pooled features (the random tiny tower pools every image to nearly the same
-  # vector: mean pairwise cosine 0.90; centring on training statistics taken once at the start fixes that)
-  heads: {dim: 128, hidden: 256, standardize: true}
+  heads: {dim: 128, hidden: 256, standardize: true}  # standardize: the random tower pools all images alike
   loss: {tau: 0.07, learn_tau: true, qa_weight: 1.0}
   data: {batch_size: 16, eval_size: 64}
   optim: {lr: 2.0e-3, warmup_steps: 10, grad_clip: 1.0}
 finetune:                  # stage 2, identical for baseline and Geo-VLA
-  # 30: at 12 both decoders underfit (DynVLA's held-out same-map PDMS 57.1 at 12 epochs, 63.9 at 30, 65.4 at 40;
-  # constant velocity 60.6); ~1.5-3 min per run on 2 idle cores
-  epochs: 30
+  epochs: 30               # at 12 both decoders underfit (docs/experiments/2026-12-15-quickstart-settings.md)
   batch_size: 32
   device: cpu
   log_every: 20
-  # 2e-3: at 1e-3 both decoders were still underfitting the training scenes after 12 epochs
   optim: {lr: 2.0e-3, weight_decay: 1.0e-4, betas: [0.9, 0.95], warmup_steps: 20, grad_clip: 1.0}
   cache: {enabled: true}
 planners:                  # registered planner name -> factory config (decoder sizes)
-  # 4 (timestep, noise) draws per scene and step share one context: the diffusion loss sees 4x the
-  # noise levels per backbone feature for ~1.3x the step cost
-  # initial_noise_scale 0: DDIM starts at the prior mean instead of one fixed noise draw. Measured on a
-  # 30-epoch ReCogDrive (same-map / held-out-map PDMS): sample_seed 0, 1, 2 gave 60.5 / 52.7 / 59.8 on the
-  # same-map scenes; x_T = 0 gave 62.6 and 54.7 (seed 0: 60.5, 53.3) and lowered L2 in all four planners
-  # and sets tried (1.08 -> 1.02, 1.67 -> 1.51; Geo-VLA 1.11 -> 1.04, 1.67 -> 1.59)
+  # noise_repeats 4: 4x the noise levels per feature for ~1.3x the step cost; initial_noise_scale 0: DDIM
+  # from the prior mean, not one arbitrary draw (measured: docs/experiments/2026-12-15-quickstart-settings.md)
   recogdrive: {d_model: 64, num_layers: 4, num_heads: 4, noise_repeats: 4, initial_noise_scale: 0.0}
-  # FAST sized for ~1k trajectories: scale 2 keeps the round-trip error ~0.3 m (max 1.1 m) with no clipping
-  # up to 34 m/s (scale 10 / clip 320 clipped every plan above 22 m/s, 27 m error), ~50 distinct first
-  # tokens instead of ~180, and a 256-token BPE vocabulary (63 merges) instead of 1024
+  # FAST sized for ~1k trajectories: no clipping up to 34 m/s (docs/experiments/2026-12-15-quickstart-settings.md)
   dynvla: {d_model: 64, num_layers: 2, num_heads: 4, dct_scale: 2.0, max_coefficient: 96, vocab_size: 256, normalization: units}
