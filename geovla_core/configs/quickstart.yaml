@@ -8,6 +8,7 @@ scenes:
   # maps kept out of training entirely: their scenes are the evaluation set
   holdout: [fabriksgatan, USA_Peach-4_8_T-1]
   workers: 2
+  include_logged: true     # false: generated scenes only (a tiny run then still reaches every map)
 eval:
   max_scenes: 200          # held-out maps' scenes scored (all of them if fewer)
   # a second held-out set, all of it scored: new generated scenes on the TRAINING maps (seed + 1, none

@@ -93,7 +93,8 @@ def build_scenes(cfg: Any, out: Path) -> dict[str, Any]:
     from ..scenes.build import BuildConfig, build_dataset
 
     build = BuildConfig(n=int(cfg.scenes.n), seed=int(cfg.seed), holdout=list(cfg.scenes.holdout),
-                        workers=int(cfg.scenes.get("workers", 1)))
+                        workers=int(cfg.scenes.get("workers", 1)),
+                        include_logged=bool(cfg.scenes.get("include_logged", True)))
     with tqdm(total=build.n, desc="scenes", unit="scene") as bar:
         manifest = build_dataset(build, out, overwrite=True, progress=bar.update)
     return manifest
