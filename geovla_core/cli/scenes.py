@@ -21,7 +21,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     b.add_argument("--data", metavar="DIR", help="with --source: the dataset root (NAVSIM: OPENSCENE_DATA_ROOT)")
     b.add_argument("--split", metavar="NAME", help="with --source: the split folder (NAVSIM: e.g. trainval, test, mini)")
     b.add_argument("--tokens", metavar="FILE",
-                   help="with --source: keep only the scene tokens listed in FILE (one a line, e.g. navtrain's)")
+                   help="with --source: a scene filter the source reads (NAVSIM: a token list, one a line, or "
+                        "NAVSIM's scene-filter YAML such as navtrain.yaml)")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--holdout", nargs="*", default=[], metavar="MAP",
                    help="maps (name, file name or stem) whose scenes get split 'holdout' instead of 'train'; "
@@ -78,10 +79,9 @@ def _run_source_build(args: argparse.Namespace) -> int:
     if args.n is not None:
         options["limit"] = args.n
     if args.tokens:
-        path = Path(args.tokens)
-        if not path.is_file():
-            raise DatasetError(f"{path}: no such token list")
-        options["tokens"] = [t.strip() for t in path.read_text(encoding="utf-8").splitlines() if t.strip()]
+        if not Path(args.tokens).is_file():
+            raise DatasetError(f"{args.tokens}: no such scene filter / token list")
+        options["scene_filter"] = args.tokens
     t0 = time.perf_counter()
     with tqdm(total=args.n, unit="scene", desc="scenes") as bar:
         manifest = build_from_source(args.source, args.out, data=args.data, split=args.split,

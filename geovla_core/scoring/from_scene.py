@@ -109,8 +109,11 @@ def scoring_scene(scene, roadmap=None) -> ScoringScene:
             continue
         length, width = (float(v) for v in agents.sizes[n])
         tracks.append(Track(token, navsim_type(agents.types[n]), length, width, 1.5, states))
-    speed = next((roadmap.lanes[i].speed_limit for i in scene.route.lane_ids
-                  if i in roadmap.lanes and roadmap.lanes[i].speed_limit), None)
+    if "speed_limit_mps" in scene.meta:  # a scene source that knows the reference planner's limit (NAVSIM)
+        speed = scene.meta["speed_limit_mps"]
+    else:
+        speed = next((roadmap.lanes[i].speed_limit for i in scene.route.lane_ids
+                      if i in roadmap.lanes and roadmap.lanes[i].speed_limit), None)
     (vx, vy), (ax, ay) = scene.ego_state.velocity, scene.ego_state.acceleration
     return ScoringScene(
         token=scene.token,

@@ -9,28 +9,28 @@ Per window (see :func:`geovla_plugin_nuplan.openscene.scene_windows`), as NAVSIM
   ``ego_dynamic_state`` (vx, vy, ax, ay, ego frame); ``command`` = its ``driving_command`` one-hot
   (left, straight, right, unknown);
 * expert = frames +1 .. +8 (0.5 s apart) in the current ego frame (``get_future_trajectory(8)``);
-* route = the current frame's ``roadblock_ids``: ``lane_ids`` are every lane and lane connector of those
-  roadblocks / roadblock connectors (NAVSIM's ``route_lane_ids``); the centerline follows the lane graph
-  through them from the route lane the ego is on, extended past the last roadblock;
+* route = what NAVSIM's PDM-Closed makes of the current frame's ``roadblock_ids`` (:mod:`.pdm_map`): the
+  corrected route's lanes and lane connectors (the metric cache's ``route_lane_ids``) and its centreline;
+  ``meta["speed_limit_mps"]`` is PDM-Closed's speed limit (None: its 15 m/s fallback);
 * agents = ``anns`` boxes (x, y, z, length, width, height, heading in the ego frame) and
   ``gt_velocity_3d`` moved into the world frame and matched across frames by ``track_tokens``, from the
   current frame to the last future frame (5 s), linearly interpolated to 51 frames at 0.1 s (heading
-  unwrapped), valid between two frames that both observe the track;
+  unwrapped), valid from a track's first to its last box (gaps interpolated across; a track seen once
+  keeps that box in every frame), static objects with zero velocity, as NAVSIM's
+  ``_interpolate_gt_observation`` does;
 * image = the current frame's real ``CAM_F0`` JPEG, kept byte for byte.
 """
 
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import numpy as np
 from PIL import Image
 
-from geovla_core.errors import DatasetError, MapError
-from geovla_core.maps import RoadMap
+from geovla_core.errors import DatasetError
 from geovla_core.scenes.frames import rotate_vectors, world_to_ego_poses, wrap_angle
 from geovla_core.scenes.labels import classify_expert
 from geovla_core.scenes.scene import TRACK_FRAMES, TRACK_INTERVAL_S, AgentTracks, MapRef, Route, Scene, load_map_cached
@@ -40,10 +40,10 @@ from geovla_core.types import Command, EgoState, Trajectory
 from .nuplan_map import find_map_file
 from .openscene import FRAME_INTERVAL_S, LogWindow, frame_pose, log_files, read_log, scene_windows
 
-__all__ = ["CAMERA", "navsim_scene", "iter_navsim_scenes", "route_of"]
+__all__ = ["CAMERA", "navsim_scene", "iter_navsim_scenes", "read_scene_filter"]
 
 CAMERA = "CAM_F0"
-ROUTE_EXTENSION_M = 60.0  # past the last route roadblock, so the scorer's look-ahead always finds a line
+MOVING_TYPES = ("vehicle", "pedestrian", "bicycle")  # NAVSIM's AGENT_TYPES: the rest get zero velocity
 
 
 def _command(frame: dict[str, Any], where: str) -> Command:
@@ -77,6 +77,8 @@ def _agents(window: LogWindow, where: str) -> AgentTracks:
         heading = wrap_angle(boxes[:, 6] + ego[2])
         v_world = rotate_vectors(vel, float(ego[2]))
         v_world = np.where(np.isfinite(v_world), v_world, 0.0)
+        moving = np.isin(np.asarray(anns["gt_names"]).astype(str), MOVING_TYPES)
+        v_world[~moving] = 0.0  # static objects (cones, barriers, ...) carry no velocity in NAVSIM
         for j, tok in enumerate(tokens):
             if tok not in index:
                 index[tok] = len(ids)
@@ -101,67 +103,30 @@ def _agents(window: LogWindow, where: str) -> AgentTracks:
         for d in range(2):
             velocity[:, a, d] = np.interp(times, tk, vv[:, d])
         poses[:, a, 2] = wrap_angle(poses[:, a, 2])
-        seen = np.zeros(len(frames), bool)
-        seen[ks] = True
-        pos = times / FRAME_INTERVAL_S
-        lo = np.clip(np.floor(pos + 1e-9).astype(int), 0, len(frames) - 1)
-        hi = np.clip(np.ceil(pos - 1e-9).astype(int), 0, len(frames) - 1)
-        valid[:, a] = seen[lo] & seen[hi]
+        if len(ks) == 1:  # seen once: NAVSIM repeats that box in every frame
+            valid[:, a] = True
+        else:  # between its first and last box, gaps interpolated across (NAVSIM's interp1d)
+            valid[:, a] = (times >= tk[0] - 1e-9) & (times <= tk[-1] + 1e-9)
     return AgentTracks(tuple(ids), tuple(types), np.array(sizes).reshape(n, 2), poses, velocity, valid)
 
 
-def route_of(rmap: RoadMap, roadblock_ids: Sequence[str], pose: np.ndarray, where: str) -> Route:
-    """The scene route of ``roadblock_ids`` on ``rmap`` (see the module docstring)."""
-    blocks = [str(r) for r in roadblock_ids]
-    lanes_by_block: dict[str, list[str]] = {}
-    for lane in rmap.lanes.values():
-        if lane.road_id is not None:
-            lanes_by_block.setdefault(lane.road_id, []).append(lane.id)
-    for b in blocks:
-        if b not in lanes_by_block:
-            raise DatasetError(f"{where}: route roadblock {b!r} has no lanes in map {rmap.source_path}")
-    lane_ids = [i for b in blocks for i in sorted(lanes_by_block[b], key=lambda x: (len(x), x))]
-    # the route lane the ego is on: nearest centerline, penalising heading disagreement
-    best, start = None, None
-    for lid in lane_ids:
-        lane = rmap.lanes[lid]
-        s, lat, h = lane.locate(pose[:2])
-        s = float(np.clip(s, 0.0, lane.length))
-        foot = lane.point_at(s)
-        cost = float(np.hypot(*(pose[:2] - foot))) + 5.0 * abs(float(wrap_angle(h - pose[2])))
-        if best is None or cost < best:
-            best, start = cost, lid
-    order = {b: k for k, b in enumerate(blocks)}
-    path = [start]
-    length = 0.0
-    current = start
-    while True:
-        lane = rmap.lanes[current]
-        k = order.get(lane.road_id, -1)
-        succ = lane.successors
-        if not succ:
-            break
-        in_next = [s for s in succ if order.get(rmap.lanes[s].road_id, -2) == k + 1]
-        on_route = [s for s in succ if rmap.lanes[s].road_id in order]
-        if in_next or on_route:
-            nxt = (in_next or on_route)[0]
-        elif length < ROUTE_EXTENSION_M:  # past the route: keep going straight a little
-            h_end = lane.heading_at(lane.length)
-            nxt = min(succ, key=lambda s: abs(float(wrap_angle(rmap.lanes[s].heading_at(rmap.lanes[s].length) - h_end))))
-            length += rmap.lanes[nxt].length
-        else:
-            break
-        if nxt in path:
-            break
-        path.append(nxt)
-        current = nxt
-    pts = [rmap.lanes[path[0]].centerline]
-    for lid in path[1:]:
-        c = rmap.lanes[lid].centerline
-        pts.append(c[1:] if np.allclose(c[0], pts[-1][-1]) else c)
-    centerline = np.concatenate(pts)
-    keep = np.concatenate([[True], np.linalg.norm(np.diff(centerline, axis=0), axis=1) > 1e-6])
-    return Route(tuple(lane_ids), centerline[keep])
+_MAP_APIS: dict[str, Any] = {}
+
+
+def _pdm_route(map_path: Path, window: LogWindow, where: str) -> tuple[Route, float | None]:
+    """NAVSIM's route: PDM-Closed's corrected route lanes and its centreline (:mod:`.pdm_map`)."""
+    from .map_api import MapAPI
+    from .nuplan_map import read_nuplan_layers
+    from .raw_metric_cache import _center, _rear_axle
+    from .pdm_map import pdm_closed_map
+
+    key = str(Path(map_path).resolve())
+    if key not in _MAP_APIS:
+        _MAP_APIS[key] = MapAPI(read_nuplan_layers(map_path))
+    pose = frame_pose(window.current)
+    pdm = pdm_closed_map(_MAP_APIS[key], _rear_axle(pose), _center(pose), [str(r) for r in window.current["roadblock_ids"]],
+                         where=where)
+    return Route(tuple(pdm.route_lane_ids), np.asarray(pdm.centerline)[:, :2]), pdm.speed_limit_mps
 
 
 def _front_image(window: LogWindow, sensor_root: Path, where: str) -> tuple[np.ndarray, bytes, Path]:
@@ -196,16 +161,17 @@ def navsim_scene(window: LogWindow, maps_root: str | Path, sensor_root: str | Pa
         raise DatasetError(f"{where}: needs 8 future frames, the window has {len(future)}")
     dyn = np.asarray(cur["ego_dynamic_state"], dtype=np.float64).reshape(-1)
     img, data, img_path = _front_image(window, Path(sensor_root), where)
+    route, speed_limit = _pdm_route(map_path, window, where)
     scene = Scene(
         token=window.token, kind="logged", map_ref=MapRef.for_file(map_path, rmap.name), ego_pose=ego,
         history=history, ego_state=EgoState((float(dyn[0]), float(dyn[1])), (float(dyn[2]), float(dyn[3]))),
         command=_command(cur, where), expert=Trajectory(future, 0.5), agents=_agents(window, where),
-        route=route_of(rmap, cur["roadblock_ids"], ego, where),
+        route=route,
         scenario=classify_expert(future, float(np.hypot(dyn[0], dyn[1]))), image=img, split=split,
         meta={"source": "navsim", "log_name": str(cur["log_name"]), "navsim_split": navsim_split,
               "scene_token": str(cur.get("scene_token", "")), "map_location": str(cur["map_location"]),
               "roadblock_ids": [str(r) for r in cur["roadblock_ids"]], "time_us": int(cur["timestamp"]),
-              "camera": CAMERA},
+              "camera": CAMERA, "speed_limit_mps": speed_limit},
     )
     return RecordedScene(scene, image_bytes=data, image_suffix=img_path.suffix.lower() or ".jpg")
 
@@ -217,14 +183,18 @@ def iter_navsim_scenes(data: str | Path, split: str, maps: str | Path | None = N
     """Every NAVSIM scene of ``<data>/navsim_logs/<split>`` (logs in name order, windows in time order).
 
     ``maps`` is the nuPlan maps root (default ``<data>/maps``); ``tokens`` / ``logs`` keep only those scene
-    tokens / log names (NAVSIM's scene filter lists, e.g. navtrain's); ``holdout`` marks the scenes'
-    geovla split ``holdout`` instead of ``train`` (Geo-QA is built from ``train`` scenes only).
+    tokens / log names (NAVSIM's scene filter lists, e.g. navtrain's). A token list picks windows by their
+    current frame, so with ``tokens`` every frame may start a window (``frame_interval`` defaults to 1, as in
+    NAVSIM's navtrain / navtest filters). ``holdout`` marks the scenes' geovla split ``holdout`` instead of
+    ``train`` (Geo-QA is built from ``train`` scenes only).
     """
     data = Path(data)
     maps_root = Path(maps) if maps is not None else data / "maps"
     sensor_root = data / "sensor_blobs" / split
     keep_tokens = None if tokens is None else set(map(str, tokens))
     keep_logs = None if logs is None else set(map(str, logs))
+    if keep_tokens is not None and frame_interval is None:
+        frame_interval = 1
     n = 0
     for path in log_files(data, split):
         if keep_logs is not None and path.stem not in keep_logs:
@@ -237,3 +207,39 @@ def iter_navsim_scenes(data: str | Path, split: str, maps: str | Path | None = N
             n += 1
             if limit is not None and n >= limit:
                 return
+
+
+def read_scene_filter(path: str | Path) -> dict[str, Any]:
+    """Options for :func:`iter_navsim_scenes` from a token list: a text file (one token a line) or NAVSIM's
+    scene-filter YAML (``navsim/planning/script/config/common/train_test_split/scene_filter/*.yaml``:
+    ``tokens``, ``log_names``, ``frame_interval``, ``has_route``, ``max_scenes``; its history / future frame
+    counts must be NAVSIM's 4 and at least 8, what a geovla scene holds)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: no such scene filter / token list")
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        return {"tokens": [t.strip() for t in path.read_text(encoding="utf-8").splitlines() if t.strip()]}
+    from omegaconf import OmegaConf
+
+    try:
+        cfg = OmegaConf.to_container(OmegaConf.load(path))
+    except Exception as exc:  # noqa: BLE001 - any YAML problem is the file's
+        raise DatasetError(f"{path}: not a readable scene filter ({exc})") from None
+    if not isinstance(cfg, dict):
+        raise DatasetError(f"{path}: a scene filter is a mapping of SceneFilter fields")
+    if int(cfg.get("num_history_frames", 4)) != 4 or int(cfg.get("num_future_frames", 10)) < 8:
+        raise DatasetError(f"{path}: num_history_frames must be 4 and num_future_frames at least 8 "
+                           f"(got {cfg.get('num_history_frames')}, {cfg.get('num_future_frames')})")
+    out: dict[str, Any] = {}
+    for key, opt in (("tokens", "tokens"), ("log_names", "logs")):
+        if cfg.get(key) is not None:
+            if not isinstance(cfg[key], list):
+                raise DatasetError(f"{path}: field '{key}' must be a list")
+            out[opt] = [str(t) for t in cfg[key]]
+    if cfg.get("frame_interval") is not None:
+        out["frame_interval"] = int(cfg["frame_interval"])
+    if cfg.get("has_route") is not None:
+        out["has_route"] = bool(cfg["has_route"])
+    if cfg.get("max_scenes") is not None:
+        out["limit"] = int(cfg["max_scenes"])
+    return out

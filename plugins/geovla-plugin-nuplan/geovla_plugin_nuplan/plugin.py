@@ -35,16 +35,19 @@ class NavsimSceneSource:
     (``<data>/sensor_blobs/<split>/<log>/CAM_F0/*.jpg``) and nuPlan maps (``maps``, default ``<data>/maps``)
     -> scenes with NAVSIM's scene semantics (:mod:`geovla_plugin_nuplan.navsim_scenes`).
 
-    Options: ``tokens`` / ``logs`` (keep only these), ``frame_interval`` (frames between scene starts;
-    default 14, no overlap), ``has_route`` (default True), ``holdout`` (mark the scenes held out),
-    ``limit`` (at most this many scenes).
+    Options: ``tokens`` / ``logs`` (keep only these), ``scene_filter`` (a token list file or NAVSIM's
+    scene-filter YAML, e.g. navtrain.yaml: its tokens, log names, frame interval, has_route, max scenes),
+    ``frame_interval`` (frames between scene starts; default 14, no overlap; 1 with a token list),
+    ``has_route`` (default True), ``holdout`` (mark the scenes held out), ``limit`` (at most this many).
     """
 
     name = "navsim"
 
-    def scenes(self, data, split, maps=None, **options):
-        from .navsim_scenes import iter_navsim_scenes
+    def scenes(self, data, split, maps=None, scene_filter=None, **options):
+        from .navsim_scenes import iter_navsim_scenes, read_scene_filter
 
+        if scene_filter is not None:
+            options = {**read_scene_filter(scene_filter), **options}
         return iter_navsim_scenes(data, split, maps, **options)
 
 

@@ -158,3 +158,55 @@ def test_reference_set_b_all_scenes() -> None:
     # the route of the left turn W->N goes through connector 2003 (roadblock connector 1002)
     route = by["b000001800000003"].route
     assert "2003" in route.lane_ids and "2001" not in route.lane_ids
+
+
+def test_navsim_scene_filter_yaml_and_token_list(navsim_root, tmp_path) -> None:
+    """NAVSIM's scene-filter YAML (navtrain.yaml's fields) and a plain token list pick windows by token."""
+    from geovla_plugin_nuplan.plugin import NavsimSceneSource
+
+    yaml = tmp_path / "navtrain.yaml"
+    yaml.write_text("_target_: navsim.common.dataclasses.SceneFilter\n_convert_: all\nnum_history_frames: 4\n"
+                    "num_future_frames: 10\nframe_interval: 1\nhas_route: true\nmax_scenes: null\n"
+                    "log_names: ['2021.01.01.00.00.00_veh-00_00001_00002']\n"
+                    "tokens: ['b000000000000005', 'b000000000000009', 'a000000000000005']\n")
+    got = [r.scene.token for r in NavsimSceneSource().scenes(navsim_root, "mini", scene_filter=yaml)]
+    assert got == ["b000000000000005", "b000000000000009"]  # log a is not in log_names
+    txt = tmp_path / "tokens.txt"
+    txt.write_text("a000000000000005\n\nb00000000000000c\n")
+    got = [r.scene.token for r in NavsimSceneSource().scenes(navsim_root, "mini", scene_filter=txt)]
+    assert got == ["a000000000000005", "b00000000000000c"]  # frame_interval 1 with a token list
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("num_history_frames: 2\n")
+    with pytest.raises(DatasetError, match="num_history_frames must be 4"):
+        list(NavsimSceneSource().scenes(navsim_root, "mini", scene_filter=bad))
+
+
+@pytest.mark.parametrize("name", ["navsim-raw", "navsim-raw-b"])
+def test_agents_and_route_are_navsims_observation(name) -> None:
+    """The scenes' 51-frame agents and route lanes equal what NAVSIM's metric caching builds from the same
+    raw files (the raw-metric-cache rebuild, itself checked against NAVSIM's own caches in
+    test_raw_metric_cache.py): box centres, velocities and validity of every track."""
+    from geovla_plugin_nuplan.map_api import MapAPI
+    from geovla_plugin_nuplan.nuplan_map import read_nuplan_layers
+    from geovla_plugin_nuplan.raw_metric_cache import build_metric_cache
+
+    root = DATA / name
+    api = MapAPI(read_nuplan_layers(root / "maps" / "us-ma-boston" / "9.12.1817" / "map.gpkg"))
+    scenes = {r.scene.token: r.scene for r in iter_navsim_scenes(root, "synthetic")}
+    checked = 0
+    for log in sorted((root / "navsim_logs" / "synthetic").glob("*.pkl")):
+        for window in scene_windows(read_log(log), log):
+            raw = build_metric_cache(window.frames, api, str(log))
+            sc = scenes[window.token]
+            assert sc.route.lane_ids == tuple(raw.route_lane_ids)
+            np.testing.assert_allclose(sc.route.centerline, raw.centerline[:, :2], atol=1e-9)
+            assert sc.agents.num_agents == len(raw.tracks)
+            for track in raw.tracks:
+                i = sc.agents.ids.index(track.token)
+                ok = ~np.isnan(track.states[:, 0])
+                np.testing.assert_array_equal(sc.agents.valid[:, i], ok)
+                np.testing.assert_allclose(sc.agents.poses[ok, i, :2], track.states[ok, :2], atol=1e-9)
+                np.testing.assert_allclose(sc.agents.velocity[ok, i], track.states[ok, 3:5], atol=1e-9)
+                assert np.allclose(np.cos(sc.agents.poses[ok, i, 2] - track.states[ok, 2]), 1.0)
+                checked += 1
+    assert checked == {"navsim-raw": 4, "navsim-raw-b": 23}[name]  # tracks over all scenes
