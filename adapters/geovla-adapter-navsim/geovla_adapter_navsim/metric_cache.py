@@ -28,6 +28,9 @@ import shapely
 
 from geovla_core.errors import DatasetError
 from geovla_core.io import StandIn, safe_load
+from geovla_core.scoring import EgoInit, MapPolygon, ScoringScene, Track
+from geovla_core.scoring.constants import DT, NUM_STATES
+from geovla_core.scoring.constants import OBJECT_TYPES as SCORABLE_TYPES
 
 from .allowlist import METRIC_CACHE_GLOBALS
 
@@ -66,7 +69,7 @@ class MetricCacheScene:
     scenario_type: str
     path: Path
     file_path: str  # the path NAVSIM recorded inside the cache
-    ego: Any  # geovla_core.scoring.EgoInit: rear axle pose, body-frame velocity / acceleration
+    ego: EgoInit  # rear axle pose, body-frame velocity / acceleration
     ego_center: tuple[float, float, float]  # the stored box centre (nuPlan keeps the centre)
     trajectory: np.ndarray  # (n, 3) PDM-Closed rear-axle x, y, heading
     trajectory_time_us: np.ndarray  # (n,) int64
@@ -84,14 +87,12 @@ class MetricCacheScene:
 
     def to_scoring_scene(self):
         """The core's :class:`~geovla_core.scoring.ScoringScene` of this cache (``agent_trajectory`` unset)."""
-        from geovla_core.scoring import MapPolygon, ScoringScene, Track
-
         polygons = []
         for tok, layer, geom in zip(self.drivable_tokens, self.drivable_layers, self.drivable_polygons):
             exterior = shapely.get_coordinates(geom.exterior)
             interiors = tuple(shapely.get_coordinates(r) for r in geom.interiors)
             polygons.append(MapPolygon(tok, layer, exterior, interiors))
-        tracks = [self._track(obj, Track) for obj in self.objects.values()]
+        tracks = [self._track(obj) for obj in self.objects.values()]
         return ScoringScene(
             token=self.token, polygons=tuple(polygons), route_lane_ids=self.route_lane_ids,
             centerline=self.centerline, ego=self.ego, tracks=tuple(t for t in tracks if t is not None),
@@ -100,11 +101,9 @@ class MetricCacheScene:
                   "file": str(self.path)},
         )
 
-    def _track(self, obj: ObservedObject, track_cls):
+    def _track(self, obj: ObservedObject) -> Track | None:
         """The object's 51 box-centre states, each frame's centre and heading taken from its polygon."""
-        from geovla_core.scoring.constants import OBJECT_TYPES as SCORABLE
-
-        if obj.type not in SCORABLE:
+        if obj.type not in SCORABLE_TYPES:
             return None
         states = np.full((len(self.observation_tokens), 5), np.nan)
         for i, (tokens, polys) in enumerate(zip(self.observation_tokens, self.observation_polygons)):
@@ -122,12 +121,10 @@ class MetricCacheScene:
         # the first appearance is the stored object itself: take its exact pose (type, speed and heading
         # of the first appearance are what NAVSIM's collision classifier reads)
         states[first[0], :3] = obj.center
-        return track_cls(obj.token, obj.type, obj.length, obj.width, obj.height, states)
+        return Track(obj.token, obj.type, obj.length, obj.width, obj.height, states)
 
     def _reference_41(self) -> np.ndarray:
         """PDM-Closed's trajectory sampled at t0 + k * 0.1 s, k = 0..40 (rear axle x, y, heading)."""
-        from geovla_core.scoring.constants import DT, NUM_STATES
-
         t = self.trajectory_time_us
         want = self.ego.time_us + np.arange(NUM_STATES, dtype=np.int64) * int(round(DT * 1e6))
         if len(t) >= NUM_STATES and np.array_equal(t[:NUM_STATES], want):
@@ -193,9 +190,9 @@ class _Reader:
         return value
 
     # ---- nuPlan objects
-    def ego_state(self, value: Any, where: str):
-        from geovla_core.scoring import EgoInit
-
+    def ego_values(self, value: Any, where: str) -> tuple:
+        """``(rear-axle x, y, heading, vx, vy, ax, ay, time_us, steering angle, steering rate, angular velocity,
+        angular acceleration)`` and the stored box centre of a nuPlan ``EgoState``."""
         ego = self.obj(value, "EgoState", where)
         fp = self.obj(self.field(ego, "_car_footprint", where), "CarFootprint", f"{where}.car_footprint")
         center = self.se2(self.field(fp, "_center", f"{where}.car_footprint"), f"{where}.car_footprint.center")
@@ -206,8 +203,8 @@ class _Reader:
         rear_axle_to_center = (front + rear) / 2.0 - rear  # nuplan VehicleParameters.rear_axle_to_center
         # nuplan CarFootprint.rear_axle: translate_longitudinally(center, -rear_axle_to_center)
         d = -rear_axle_to_center
-        x = center[0] + d * np.cos(center[2])
-        y = center[1] + d * np.sin(center[2])
+        x = float(center[0] + d * np.cos(center[2]))
+        y = float(center[1] + d * np.sin(center[2]))
         dyn = self.obj(self.field(ego, "_dynamic_car_state", where), "DynamicCarState", f"{where}.dynamic_car_state")
         dw = f"{where}.dynamic_car_state"
         vx, vy = self.vec2(self.field(dyn, "_rear_axle_velocity_2d", dw), f"{dw}.rear_axle_velocity_2d")
@@ -217,14 +214,18 @@ class _Reader:
         if isinstance(time_us, bool) or not isinstance(time_us, (int, np.integer)) or time_us < 0:
             raise self.fail(f"{where}.time_point.time_us: expected a non-negative integer, got {time_us!r}")
         opt = lambda v, w: 0.0 if v is None else self.num(v, w)  # noqa: E731
-        init = EgoInit(
-            x=float(x), y=float(y), heading=center[2], vx=vx, vy=vy, ax=ax, ay=ay, time_us=int(time_us),
-            tire_steering_angle=opt(self.field(ego, "_tire_steering_angle", where), f"{where}.tire_steering_angle"),
-            tire_steering_rate=opt(dyn.get("_tire_steering_rate"), f"{dw}.tire_steering_rate"),
-            angular_velocity=opt(dyn.get("_angular_velocity"), f"{dw}.angular_velocity"),
-            angular_acceleration=opt(dyn.get("_angular_acceleration"), f"{dw}.angular_acceleration"),
-        )
-        return init, center
+        values = (x, y, center[2], vx, vy, ax, ay, int(time_us),
+                  opt(self.field(ego, "_tire_steering_angle", where), f"{where}.tire_steering_angle"),
+                  opt(dyn.get("_tire_steering_rate"), f"{dw}.tire_steering_rate"),
+                  opt(dyn.get("_angular_velocity"), f"{dw}.angular_velocity"),
+                  opt(dyn.get("_angular_acceleration"), f"{dw}.angular_acceleration"))
+        return values, center
+
+    def ego_state(self, value: Any, where: str) -> tuple[EgoInit, tuple[float, float, float]]:
+        v, center = self.ego_values(value, where)
+        return EgoInit(x=v[0], y=v[1], heading=v[2], vx=v[3], vy=v[4], ax=v[5], ay=v[6], time_us=v[7],
+                       tire_steering_angle=v[8], tire_steering_rate=v[9], angular_velocity=v[10],
+                       angular_acceleration=v[11]), center
 
     def box(self, value: Any, where: str) -> tuple[tuple[float, float, float], float, float, float]:
         b = self.obj(value, "OrientedBox", where)
@@ -274,10 +275,10 @@ class _Reader:
             raise self.fail("trajectory: expected an InterpolatedTrajectory of at least 2 EgoStates")
         poses, times, vel = [], [], []
         for i, s in enumerate(t.args[0]):
-            init, _ = self.ego_state(s, f"trajectory[{i}]")
-            poses.append((init.x, init.y, init.heading))
-            times.append(init.time_us)
-            vel.append((init.vx, init.vy, init.ax, init.ay))
+            v, _ = self.ego_values(s, f"trajectory[{i}]")
+            poses.append(v[:3])
+            times.append(v[7])
+            vel.append(v[3:7])
         times_arr = np.array(times, dtype=np.int64)
         if np.any(np.diff(times_arr) <= 0):
             raise self.fail("trajectory: time points are not increasing")
