@@ -1,7 +1,9 @@
 """``geovla plan --planner DIR (--scene DATASET [--index I ...] | --input INPUT.json)``: trajectories as JSON.
 
 Output: one NAVSIM-style object per input, ``{"token", "trajectory": {"poses": [[x, y, heading], ...],
-"interval_length": 0.5}}`` (a list when several inputs are planned), to stdout or ``--output``.
+"interval_length": 0.5}}`` (a list when several inputs are planned), to stdout or ``--output``. An
+``--output`` ending in ``.jsonl`` is a predictions file that ``geovla evaluate --predictions`` reads
+(``docs/predictions-format.md``: one ``{"token", "poses", "interval_length"}`` a line, full precision).
 ``INPUT.json``: ``{"image": "front.png", "history": [[x, y, h] x 4], "ego_state": {"velocity": [vx, vy],
 "acceleration": [ax, ay]}, "command": "left" | "straight" | "right" | "unknown"}`` (image path relative to the file).
 """
@@ -96,7 +98,16 @@ def run(args: argparse.Namespace) -> int:
                 from ..errors import ValidationError
 
                 raise ValidationError(str(exc)) from None
-    results = [{"token": x.token, "trajectory": planner.plan(x).to_dict()} for x in inputs]
+    trajectories = [(x.token, planner.plan(x)) for x in inputs]
+    if args.output and str(args.output).endswith(".jsonl"):
+        from ..atomic import atomic_write_text
+
+        atomic_write_text(args.output, "".join(json.dumps({"token": t, "poses": tr.poses.tolist(),
+                                                           "interval_length": tr.interval_s}) + "\n"
+                                               for t, tr in trajectories))
+        print(f"{args.output}: {len(trajectories)} trajectories")
+        return 0
+    results = [{"token": t, "trajectory": tr.to_dict()} for t, tr in trajectories]
     text = json.dumps(results[0] if len(results) == 1 else results, indent=2)
     if args.output:
         Path(args.output).write_text(text + "\n")

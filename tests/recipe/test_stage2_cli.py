@@ -76,6 +76,11 @@ def test_finetune_then_plan_from_the_command_line(scenes, registered, tmp_path, 
     assert len(one["trajectory"]["poses"]) == 8 and one["trajectory"]["interval_length"] == 0.5 and one["token"]
     assert main(["plan", "--planner", planner_dir, "--scene", str(scenes), "--all", "-o", str(tmp_path / "all.json")]) == 0
     assert len(json.loads((tmp_path / "all.json").read_text())) == 6
+    # a .jsonl output is a predictions file geovla evaluate scores (every scene, none invalid)
+    assert main(["plan", "--planner", planner_dir, "--scene", str(scenes), "--all", "-o", str(tmp_path / "p.jsonl")]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--scenes", str(scenes), "--predictions", str(tmp_path / "p.jsonl"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_valid"] == 6
 
     Image.fromarray(np.zeros((32, 64, 3), np.uint8)).save(tmp_path / "front.png")
     (tmp_path / "in.json").write_text(json.dumps({"image": "front.png", "history": [[0, 0, 0]] * 4,

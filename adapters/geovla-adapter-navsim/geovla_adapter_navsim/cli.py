@@ -3,6 +3,7 @@
     geovla-navsim submission PREDICTIONS -o submission.pkl --team-name T --authors A B --email E \
         --institution I --country C       # geovla predictions (.json/.jsonl) -> NAVSIM submission pickle
     geovla-navsim searchpath              # the Hydra search path that makes `agent=geovla` selectable
+    geovla-navsim sample-data             # the folder of the bundled NAVSIM v1.1 metric caches (source checkout)
 """
 
 from __future__ import annotations
@@ -34,7 +35,18 @@ def _searchpath(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _sample_data(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parents[1] / "tests" / "data" / "navsim-metric-cache"
+    if not (data / "metric_cache").is_dir():
+        raise GeovlaError(f"{data}: the sample metric caches ship with a source checkout of geovla "
+                          f"(adapters/geovla-adapter-navsim/tests/data), not with an installed wheel")
+    print(data)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="geovla-navsim", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("submission", help="write a NAVSIM v1.1 submission pickle from geovla predictions")
@@ -48,7 +60,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     s.set_defaults(func=_submission)
     h = sub.add_parser("searchpath", help="print the Hydra override that makes agent=geovla selectable in NAVSIM")
     h.set_defaults(func=_searchpath)
-    args = p.parse_args(argv)
+    d = sub.add_parser("sample-data", help="print the folder of the NAVSIM metric caches bundled for the tests")
+    d.set_defaults(func=_sample_data)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except GeovlaError as exc:
