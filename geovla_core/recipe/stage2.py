@@ -232,6 +232,9 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
     fit = getattr(decoder, "fit_to_targets", None)  # optional: data-dependent preprocessing (e.g. a FAST tokenizer)
     if callable(fit):
         fit(ctx.target)
+    # optional: per-sample extra targets for decoder.loss, e.g. DynVLA's dynamics tokens from the scenes' futures
+    fit_data = getattr(decoder, "fit_to_dataset", None)
+    extras = (fit_data(dataset) if callable(fit_data) else None) or {}
 
     cache: FeatureCache | None = None
     cache_build_s = None
@@ -282,7 +285,8 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
                 feats = dataclasses.replace(feats, side={k: v[sel].to(device) for k, v in side.items()})
             with autocast(device, cfg.amp):
                 loss = decoder.loss(feats, ctx.history[sel].to(device), ctx.ego[sel].to(device),
-                                    ctx.command[sel].to(device), ctx.target[sel].to(device))
+                                    ctx.command[sel].to(device), ctx.target[sel].to(device),
+                                    **{k: v[sel.to(v.device)].to(device) for k, v in extras.items()})
             if not torch.isfinite(loss):
                 raise ValidationError(f"stage 2: the decoder loss is {loss.item()} at step {step}")
             optimizer.zero_grad(set_to_none=True)

@@ -46,6 +46,14 @@ class DynVLAConfig(DecoderConfig):
     # geovla's addition, not in DynVLA (off in the original preset): the constant-velocity plan's two DC
     # symbols in the prefix
     cv_prefix: bool = True
+    # DynVLA's dynamics tokens: <BOD> (4 ego + 4 env codes) x transitions <EOD> before <BOA> (0 = none); the
+    # tokenizer (separate ego/env VQ codebooks over bird's-eye occupancy frames 1 s apart) is fitted by stage 2
+    dynamics_transitions: int = 0
+    dynamics_codes: int = 64
+    dynamics_queries: int = 4
+    dynamics_fit_steps: int = 300
+    dynamics_fitted: bool = False
+    action_loss_weight: float = 1.0  # SFT loss = CE(dynamics) + action_loss_weight * CE(actions)
     # inputs scaling for the conditioning MLPs (metres, m/s)
     history_scale: float = 10.0
     state_scale: float = 10.0
@@ -79,7 +87,15 @@ class DynVLAConfig(DecoderConfig):
         q = self.action_quantiles
         if q is not None and (len(q) != 3 or any(len(r) != 2 or not float(r[1]) >= float(r[0]) for r in q)):
             raise ConfigError(f"dynvla config field 'action_quantiles' must be 3 [low, high] pairs, got {q!r}")
-        for name in ("fit_on_train", "bpe", "cv_prefix"):
+        for name in ("dynamics_transitions",):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
+                raise ConfigError(f"dynvla config field '{name}' must be a non-negative integer, got {getattr(self, name)!r}")
+        for name in ("dynamics_codes", "dynamics_queries", "dynamics_fit_steps"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) <= 0:
+                raise ConfigError(f"dynvla config field '{name}' must be a positive integer, got {getattr(self, name)!r}")
+        if not float(self.action_loss_weight) > 0:
+            raise ConfigError(f"dynvla config field 'action_loss_weight' must be positive, got {self.action_loss_weight!r}")
+        for name in ("fit_on_train", "bpe", "cv_prefix", "dynamics_fitted"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"dynvla config field '{name}' must be true or false, got {getattr(self, name)!r}")
         if self.vocab_size < 2 * self.max_coefficient + 1:
@@ -97,7 +113,7 @@ class DynVLAConfig(DecoderConfig):
     def original(cls, **overrides: Any) -> DynVLAConfig:
         """DynVLA's token interface at its published scale: an Emu3-8B-sized Llama-style decoder (d 4096,
         32 layers, 32 heads, SwiGLU width 14336), FAST with quantile normalisation, scale 10 and 2048 BPE
-        tokens, no constant-velocity symbols.
+        tokens, no constant-velocity symbols, 2 x (4 ego + 4 environment) dynamics tokens before the actions.
 
         In DynVLA the VLM itself decodes these tokens. geovla keeps a separate decoder because Geo-VLA's
         stage 2 trains the decoder alone on a frozen, geometry-adapted backbone: decoding with the VLM would

@@ -121,16 +121,27 @@ class DynVLADecoder(nn.Module):
         self.feature_dim = int(feature_dim)
         v = config.vocab_size  # table size: the fitted BPE vocabulary may be smaller (the rest is never chosen)
         self.pad_id, self.boa_id, self.eoa_id, self.bod_id, self.eod_id = range(v, v + len(SPECIALS))
-        self.total_vocab = v + len(SPECIALS)
+        self.dyn_base = v + len(SPECIALS)  # ego codes, then environment codes
+        q, codes = config.dynamics_queries, config.dynamics_codes
+        self.n_dyn = config.dynamics_transitions * 2 * q
+        self.total_vocab = self.dyn_base + (2 * codes if self.n_dyn else 0)
         self.max_action_tokens = config.num_coefficients  # worst case: one token per coefficient
         self.prefix_len = 5 if config.cv_prefix else 3
+        self.dyn_len = self.n_dyn + 2 if self.n_dyn else 0  # <BOD> codes <EOD>
         d = config.d_model
         self.feature_proj = nn.Sequential(nn.Linear(self.feature_dim, d), nn.LayerNorm(d))
         self.history_mlp = _mlp(config.history_len * 3, d)
         self.state_mlp = _mlp(4, d)
         self.command_emb = nn.Embedding(4, d)
         self.token_emb = nn.Embedding(self.total_vocab, d)
-        self.pos_emb = nn.Embedding(self.prefix_len + 1 + self.max_action_tokens + 1, d)
+        self.pos_emb = nn.Embedding(self.prefix_len + self.dyn_len + 1 + self.max_action_tokens + 1, d)
+        self.dynamics_tokenizer = None
+        self.last_dynamics: torch.Tensor | None = None  # the dynamics codes of the last decode_tokens call
+        if self.n_dyn:
+            from .modeling_dynamics import DynamicsTokenizer, DynamicsTokenizerConfig
+
+            self.dynamics_tokenizer = DynamicsTokenizer(DynamicsTokenizerConfig(queries=q, codes=codes))
+            self.dynamics_tokenizer.requires_grad_(False)  # fitted on its own (fit_to_dataset), then fixed
         self.layers = nn.ModuleList(DecoderLayer(config) for _ in range(config.num_layers))
         self.norm = nn.RMSNorm(d, eps=1e-6) if config.ffn_type == "swiglu" else nn.LayerNorm(d)
         # tied input/output embeddings (as in the LMs DynVLA builds on): logits = token_emb(h) + lm_bias. (A bias
@@ -164,6 +175,49 @@ class DynVLADecoder(nn.Module):
         self.config.action_quantiles = tok.quantiles if tok.quantiles is not None else fit_quantiles(poses)
         self._set_tokenizer(tok)
         return True
+
+    def fit_to_dataset(self, dataset) -> dict[str, torch.Tensor] | None:
+        """Stage 2's per-sample extra targets: with dynamics tokens, fit the dynamics tokenizer on the training
+        scenes' frames (once) and return ``{"dynamics": (N, n_dyn) code ids}``; ``None`` without them."""
+        if not self.n_dyn:
+            return None
+        from .modeling_dynamics import fit_dynamics_tokenizer
+        from .processing_dynamics import dynamics_frames, ego_actions
+
+        seconds = tuple(float(s) for s in range(self.config.dynamics_transitions + 1))
+        frames, actions = [], []
+        for i in range(len(dataset)):
+            scene = dataset.scene(i, load_image=False) if hasattr(dataset, "scene") else getattr(dataset[i], "scene", None)
+            if scene is None:
+                raise ValidationError(f"dynvla with dynamics tokens needs scene samples (a SceneDataset): item {i} "
+                                      f"has no .scene with agent tracks and the expert future")
+            frames.append(dynamics_frames(scene, seconds, self.dynamics_tokenizer.config.frame_size))
+            actions.append(ego_actions(scene, seconds))
+        frames_t = torch.from_numpy(np.stack(frames))
+        actions_t = torch.from_numpy(np.stack(actions)).float()
+        tok = self.dynamics_tokenizer
+        if not self.config.dynamics_fitted:
+            tok.requires_grad_(True)
+            with torch.enable_grad():
+                fit_dynamics_tokenizer(tok, frames_t.to(self.lm_bias.device), actions_t.to(self.lm_bias.device),
+                                       steps=self.config.dynamics_fit_steps, seed=self.config.seed)
+            tok.requires_grad_(False)
+            self.config.dynamics_fitted = True
+        return {"dynamics": self.dynamics_ids(tok.encode(frames_t.to(self.lm_bias.device)))}
+
+    def dynamics_ids(self, codes: torch.Tensor) -> torch.Tensor:
+        """Tokenizer code ids ``(B, n_dyn)`` (per transition: q ego, then q env) -> vocabulary ids."""
+        q, c = self.config.dynamics_queries, self.config.dynamics_codes
+        is_env = (torch.arange(codes.shape[1], device=codes.device) % (2 * q)) >= q
+        return self.dyn_base + codes + c * is_env.long()
+
+    def _dyn_allowed(self, j: int) -> torch.Tensor:
+        """``(V,)`` the ids allowed at dynamics position ``j``: its codebook's range."""
+        q, c = self.config.dynamics_queries, self.config.dynamics_codes
+        lo = self.dyn_base + (c if j % (2 * q) >= q else 0)
+        allowed = torch.zeros(self.total_vocab, dtype=torch.bool, device=self.lm_bias.device)
+        allowed[lo:lo + c] = True
+        return allowed
 
     # ------------------------------------------------------------------ pieces
     def _check(self, features: BackboneOutput, history: torch.Tensor) -> None:
@@ -232,16 +286,32 @@ class DynVLADecoder(nn.Module):
 
     # --------------------------------------------------------------- the contract
     def loss(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
-             command: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """Next-token cross-entropy over the action tokens and ``<EOA>`` (mean over real tokens)."""
+             command: torch.Tensor, target: torch.Tensor, dynamics: torch.Tensor | None = None) -> torch.Tensor:
+        """Next-token cross-entropy over the action tokens and ``<EOA>`` (mean over real tokens); with dynamics
+        tokens, ``CE(dynamics codes, <EOD>, <BOA>) + action_loss_weight * CE(actions, <EOA>)``."""
         self._check(features, history)
         labels = self.target_tokens(target)
-        boa = torch.full_like(labels[:, :1], self.boa_id)
-        inputs = torch.cat([boa, labels[:, :-1]], 1)  # teacher forcing; inputs under padded labels are ignored
         kv, mask = self._memory(features)
-        x = torch.cat([self._prefix(history, ego_state, command), self.token_emb(inputs)], 1)
-        logits = self._run(x, 0, kv, mask)[:, self.prefix_len:]  # positions <BOA>, a_1, ... predict a_1, ..., <EOA>
-        return F.cross_entropy(logits.transpose(1, 2), labels, ignore_index=self.pad_id)
+        prefix = self._prefix(history, ego_state, command)
+        if not self.n_dyn:
+            boa = torch.full_like(labels[:, :1], self.boa_id)
+            inputs = torch.cat([boa, labels[:, :-1]], 1)  # teacher forcing; inputs under padded labels are ignored
+            logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)[:, self.prefix_len:]
+            return F.cross_entropy(logits.transpose(1, 2), labels, ignore_index=self.pad_id)
+        if dynamics is None or dynamics.shape != (labels.shape[0], self.n_dyn):
+            raise ValidationError(f"dynvla with dynamics tokens: loss needs dynamics targets (B, {self.n_dyn}) "
+                                  f"(stage 2 gets them from fit_to_dataset), got "
+                                  f"{None if dynamics is None else tuple(dynamics.shape)}")
+        b = labels.shape[0]
+        specials = torch.tensor([self.eod_id, self.boa_id], device=labels.device).expand(b, -1)
+        full = torch.cat([dynamics.to(labels.device), specials, labels], 1)
+        inputs = torch.cat([torch.full_like(labels[:, :1], self.bod_id), full[:, :-1]], 1)
+        logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)[:, self.prefix_len:]
+        ce = F.cross_entropy(logits.transpose(1, 2), full, ignore_index=self.pad_id, reduction="none")
+        k = self.n_dyn + 2
+        real = full[:, k:].ne(self.pad_id).float()
+        action = (ce[:, k:] * real).sum() / real.sum().clamp_min(1.0)
+        return ce[:, :k].mean() + float(self.config.action_loss_weight) * action
 
     @torch.no_grad()
     def decode_tokens(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
@@ -254,10 +324,28 @@ class DynVLADecoder(nn.Module):
         b, device = prefix.shape[0], prefix.device
         remaining = torch.full((b,), self.config.num_coefficients, dtype=torch.long, device=device)
         done = torch.zeros(b, dtype=torch.bool, device=device)
-        inputs = torch.full((b, 1), self.boa_id, dtype=torch.long, device=device)
         caches = [{} for _ in self.layers] if use_cache else None
-        x = torch.cat([prefix, self.token_emb(inputs)], 1)
-        logits = self._run(x, 0, kv, mask, caches)[:, -1].float()
+        inputs = torch.full((b, 1), self.bod_id if self.n_dyn else self.boa_id, dtype=torch.long, device=device)
+
+        def feed(new: torch.Tensor) -> torch.Tensor:  # append ids (B, k); logits (B, V) after the last one
+            nonlocal inputs
+            inputs = torch.cat([inputs, new], 1)
+            if use_cache:
+                out = self._run(self.token_emb(new), self.prefix_len + inputs.shape[1] - new.shape[1], kv, mask, caches)
+            else:
+                out = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)
+            return out[:, -1].float()
+
+        logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask, caches)[:, -1].float()
+        dyn: list[torch.Tensor] = []
+        for j in range(self.n_dyn):  # dynamics codes, each from its own codebook's range
+            lj = logits.masked_fill(~self._dyn_allowed(j), float("-inf"))
+            nxt = torch.multinomial(torch.softmax(lj, -1), 1)[:, 0] if sample else lj.argmax(-1)
+            dyn.append(nxt)
+            logits = feed(nxt[:, None])
+        if self.n_dyn:
+            logits = feed(torch.tensor([self.eod_id, self.boa_id], device=device).expand(b, -1))
+        self.last_dynamics = torch.stack(dyn, 1) if dyn else None
         chosen: list[torch.Tensor] = []
         for _ in range(self.max_action_tokens + 1):
             logits = logits.masked_fill(~self._allowed(remaining), float("-inf"))
@@ -271,12 +359,7 @@ class DynVLADecoder(nn.Module):
             chosen.append(nxt)
             if bool(done.all()):
                 break
-            inputs = torch.cat([inputs, nxt[:, None]], 1)
-            if use_cache:
-                logits = self._run(self.token_emb(nxt[:, None]), self.prefix_len + inputs.shape[1] - 1, kv, mask, caches)
-            else:
-                logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)
-            logits = logits[:, -1].float()
+            logits = feed(nxt[:, None])
         return torch.stack(chosen, 1)
 
     def _to_poses(self, tokens: torch.Tensor, device: torch.device) -> torch.Tensor:
@@ -300,7 +383,10 @@ class DynVLADecoder(nn.Module):
                   command: torch.Tensor, group: int) -> tuple[torch.Tensor, torch.Tensor]:
         """``group`` sampled token sequences per sample (rows of a sample adjacent): ``(poses, tokens)``."""
         tokens = self.decode_tokens(features, history, ego_state, command, group=group, sample=True)
-        return self._to_poses(tokens, history.device), tokens
+        poses = self._to_poses(tokens, history.device)
+        if self.n_dyn:  # the sampled dynamics codes travel with the actions: they condition the action tokens
+            tokens = torch.cat([self.last_dynamics, tokens], 1)
+        return poses, tokens
 
     def rl_log_prob(self, features: BackboneOutput, history: torch.Tensor, ego_state: torch.Tensor,
                     command: torch.Tensor, tokens: torch.Tensor) -> torch.Tensor:
@@ -308,9 +394,16 @@ class DynVLADecoder(nn.Module):
         distribution; 0 at ``<PAD>`` positions."""
         group = tokens.shape[0] // history.shape[0]
         kv, mask, prefix = self._repeat(self._memory(features), self._prefix(history, ego_state, command), group)
-        inputs = torch.cat([torch.full_like(tokens[:, :1], self.boa_id), tokens[:, :-1]], 1)
+        lead = torch.full_like(tokens[:, :1], self.boa_id)
+        if self.n_dyn:  # <BOD> codes <EOD> <BOA> as context; log-probabilities of the action tokens only
+            dyn, tokens = tokens[:, : self.n_dyn], tokens[:, self.n_dyn:]
+            b = tokens.shape[0]
+            lead = torch.cat([torch.full((b, 1), self.bod_id, device=tokens.device), dyn,
+                              torch.tensor([self.eod_id, self.boa_id], device=tokens.device).expand(b, -1)], 1)
+        inputs = torch.cat([lead, tokens[:, :-1]], 1)
         inputs = inputs.masked_fill(inputs.eq(self.pad_id), self.eoa_id)  # never read: positions after <EOA>
-        logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)[:, self.prefix_len:].float()
+        logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)
+        logits = logits[:, self.prefix_len + lead.shape[1] - 1:].float()
         real = ~tokens.eq(self.pad_id)
         used = torch.cumsum(torch.where(real, self.token_len[tokens], 0), 1)
         remaining = self.config.num_coefficients - (used - torch.where(real, self.token_len[tokens], 0))
