@@ -1,11 +1,17 @@
-"""Scenes scored per second by the PDM scorer on this machine (run: ``python benchmarks/bench_pdms.py``).
+"""PDM scorer throughput on this machine: ``python benchmarks/bench_pdms.py [--scenes 960] [--cold 120]``.
 
-Scenes: the 60 NAVSIM v1.1 reference scenes, repeated under new tokens to ``--scenes`` scenes. Prints
-throughput for the naive baseline (one scene at a time, nothing batched or cached, in one process), the
-batched scorer (agent proposals of 32 scenes simulated together), the same with a process pool, and with
-the on-disk reference cache warm; plus the same-process ratio against the baseline. For scale: NAVSIM's
-own ``pdm_score()`` takes ~0.05 s per scene here (~20 scenes/s) and its end-to-end pipeline ~2 scenes/s.
-``--planner`` drops the scenes' reference trajectories so the PDM-Closed-like planner runs (cold runs).
+Scenes: the 60 NAVSIM v1.1 reference scenes (tests/data/navsim-fixtures), repeated under new tokens.
+Printed, all measured in this process (compare ratios; absolute rates move with the machine's load,
+which is printed too):
+
+* the fixture match count: scenes whose seven metrics (NC, DAC, DDC, TTC, C, EP, PDMS) all equal
+  NAVSIM's own scorer's, through the same batch scorer that is timed;
+* scenes/s for the given-reference path (reference trajectories given, as a NAVSIM metric cache gives
+  them) and the cold path (no reference: the built-in PDM-Closed runs first), each for the baseline (one
+  scene at a time, in process), the batched scorer with 1 worker, and with 2 worker processes (first
+  call of a fresh scorer, pool start included; second call on the same scorer, workers and their memo
+  warm), with the ratio to the baseline and to NAVSIM's recorded 0.05 s per scene on one core (20/s);
+* the scorer's peak RSS for 10,000 given-reference scenes, in a fresh process (``--rss-scenes``).
 """
 
 from __future__ import annotations
@@ -14,57 +20,114 @@ import argparse
 import dataclasses
 import gzip
 import json
-import tempfile
+import os
+import resource
+import subprocess
+import sys
 import time
 from pathlib import Path
 
-from geovla_core.scoring import PDMScorer, scene_from_dict
-
 FIXTURES = Path(__file__).resolve().parent.parent / "tests" / "data" / "navsim-fixtures" / "scenes.jsonl.gz"
+NAVSIM_S_PER_SCENE = 0.05  # NAVSIM v1.1 pdm_score(), median per scene on one core (fixtures README)
+KEYS = {"nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ddc": "driving_direction_compliance",
+        "ttc": "time_to_collision_within_bound", "comfort": "comfort", "ep": "ego_progress", "score": "score"}
 
 
-def load(n: int, planner: bool):
+def records() -> list[dict]:
     with gzip.open(FIXTURES, "rt", encoding="utf-8") as f:
-        base = [scene_from_dict(json.loads(line)["scene"]) for line in f if line.strip()]
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def load(n: int, cold: bool):
+    from geovla_core.scoring import scene_from_dict
+
+    base = [scene_from_dict(r["scene"]) for r in records()]
     scenes, preds = [], {}
     for i in range(n):
         s = base[i % len(base)]
-        s = dataclasses.replace(s, token=f"{s.token}#{i}", reference_trajectory=None if planner else s.reference_trajectory)
+        s = dataclasses.replace(s, token=f"{s.token}#{i}", reference_trajectory=None if cold else s.reference_trajectory)
         scenes.append(s)
         preds[s.token] = {"poses": s.agent_trajectory.tolist(), "interval_length": 0.5}
     return scenes, preds
 
 
-def rate(scorer: PDMScorer, scenes, preds) -> float:
+def fixture_matches() -> tuple[int, int]:
+    from geovla_core.scoring import PDMScorer, scene_from_dict
+
+    recs = records()
+    scenes = [scene_from_dict(r["scene"]) for r in recs]
+    preds = {s.token: {"poses": s.agent_trajectory.tolist(), "interval_length": 0.5} for s in scenes}
+    result = PDMScorer().score(scenes, preds)
+    ok = sum(all(s.valid and abs(getattr(s, k) - r["navsim"][v]) < 1e-12 for k, v in KEYS.items())
+             for s, r in zip(result.scenes, recs))
+    return ok, len(recs)
+
+
+def timed(scorer, scenes, preds) -> float:
     t = time.perf_counter()
     result = scorer.score(scenes, preds)
-    elapsed = time.perf_counter() - t
+    dt = time.perf_counter() - t
     assert result.summary()["n_invalid"] == 0
-    return len(scenes) / elapsed
+    return len(scenes) / dt
+
+
+def rates(n: int, cold: bool, workers: int) -> list[tuple[str, float]]:
+    from geovla_core.scoring import PDMScorer
+
+    scenes, preds = load(n, cold)
+    rows = [("baseline: one scene at a time, in process", timed(PDMScorer(chunk_size=1), scenes, preds)),
+            ("batched, 1 process", timed(PDMScorer(), scenes, preds))]
+    with PDMScorer(workers=workers) as scorer:
+        rows.append((f"batched, {workers} workers, fresh scorer (pool start incl.)", timed(scorer, scenes, preds)))
+        rows.append((f"batched, {workers} workers, same scorer again (warm)", timed(scorer, scenes, preds)))
+    return rows
+
+
+def rss_child(n: int) -> None:
+    from geovla_core.scoring import PDMScorer
+
+    scenes, preds = load(n, cold=False)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t = time.perf_counter()
+    result = PDMScorer().score(scenes, preds)
+    dt = time.perf_counter() - t
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"n": n, "loaded_kib": before, "peak_kib": peak, "valid": result.summary()["n_valid"],
+                      "rate": n / dt}))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenes", type=int, default=240)
+    ap.add_argument("--scenes", type=int, default=960, help="given-reference scenes per run")
+    ap.add_argument("--cold", type=int, default=120, help="cold-path scenes per run (0: skip)")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--planner", action="store_true", help="no reference trajectories: run the reference planner")
+    ap.add_argument("--rss-scenes", type=int, default=10000, help="scenes of the peak-RSS run (0: skip)")
+    ap.add_argument("--rss-child", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
-    scenes, preds = load(args.scenes, args.planner)
-    print(f"{len(scenes)} scenes ({'reference planner' if args.planner else 'given reference trajectories'})")
-    naive = rate(PDMScorer(chunk_size=1), scenes, preds)
-    batched = rate(PDMScorer(chunk_size=32), scenes, preds)
-    pooled = rate(PDMScorer(chunk_size=32, workers=args.workers), scenes, preds)
-    with tempfile.TemporaryDirectory() as cache:
-        rate(PDMScorer(chunk_size=32, cache_dir=cache), scenes, preds)  # fill the cache
-        warm = rate(PDMScorer(chunk_size=32, cache_dir=cache), scenes, preds)
-        warm_pool = rate(PDMScorer(chunk_size=32, cache_dir=cache, workers=args.workers), scenes, preds)
-    rows = [("naive: one scene at a time, 1 process, no cache", naive),
-            ("batched chunks of 32, 1 process", batched),
-            (f"batched, {args.workers} worker processes", pooled),
-            ("batched, disk cache warm, 1 process", warm),
-            (f"batched, disk cache warm, {args.workers} workers", warm_pool)]
-    for name, r in rows:
-        print(f"{name:<50} {r:8.1f} scenes/s  ({r / naive:4.1f}x naive)")
+    if args.rss_child:
+        rss_child(args.rss_child)
+        return
+    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} CPUs)")
+    ok, total = fixture_matches()
+    print(f"NAVSIM fixtures: {ok}/{total} scenes with all 7 metrics identical to NAVSIM v1.1's scorer")
+    navsim = 1.0 / NAVSIM_S_PER_SCENE
+    print(f"\n{'path / configuration':<62}{'scenes/s':>10}{'x baseline':>12}{'x NAVSIM':>10}")
+    print(f"{'NAVSIM v1.1 pdm_score (recorded 0.05 s/scene, 1 core)':<62}{navsim:10.1f}{'':>12}{1.0:10.1f}")
+    paths = [("given reference", args.scenes, False)] + ([("cold (PDM-Closed)", args.cold, True)] if args.cold else [])
+    for label, n, cold in paths:
+        rows = rates(n, cold, args.workers)
+        base = rows[0][1]
+        print(f"-- {label}, {n} scenes")
+        for name, r in rows:
+            print(f"{'  ' + name:<62}{r:10.1f}{r / base:12.2f}{r / navsim:10.1f}")
+    if args.rss_scenes:
+        out = subprocess.run([sys.executable, __file__, "--rss-child", str(args.rss_scenes)], capture_output=True,
+                             text=True, check=True).stdout
+        m = json.loads(out.strip().splitlines()[-1])
+        print(f"\npeak RSS scoring {m['n']} given-reference scenes in one process: {m['peak_kib'] / 1024:.0f} MiB "
+              f"({m['loaded_kib'] / 1024:.0f} MiB with the scenes loaded, +{(m['peak_kib'] - m['loaded_kib']) / 1024:.0f} "
+              f"MiB while scoring; {m['rate']:.0f} scenes/s)")
+    print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

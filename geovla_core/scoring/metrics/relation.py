@@ -25,6 +25,19 @@ def relative_angle(ego_x: float, ego_y: float, ego_heading: float, x: float, y: 
         return float(np.arccos(dot))
 
 
+def relative_angles(ego_x: np.ndarray, ego_y: np.ndarray, ego_heading: np.ndarray, x: np.ndarray,
+                    y: np.ndarray) -> np.ndarray:
+    """:func:`relative_angle` for arrays, with the same float operations: ``a @ a`` and ``e @ u`` on
+    stacked 1x2 / 2x1 operands are BLAS ``ddot`` per row, as ``np.linalg.norm`` and ``np.dot`` of 2-vectors
+    (a test checks the two agree bit for bit, NaN cases included)."""
+    agent = np.stack([np.asarray(x, dtype=np.float64) - ego_x, np.asarray(y, dtype=np.float64) - ego_y], axis=-1)
+    ego = np.stack([np.cos(ego_heading), np.sin(ego_heading)], axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        norm = np.sqrt((agent[:, None, :] @ agent[:, :, None])[:, 0, 0])
+        dot = (ego[:, None, :] @ (agent / norm[:, None])[:, :, None])[:, 0, 0]
+        return np.arccos(dot)
+
+
 def is_ahead(angle: float) -> bool:
     return bool(angle < _AHEAD)
 

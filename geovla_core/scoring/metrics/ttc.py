@@ -18,7 +18,7 @@ from ..constants import DT, TTC_FUTURE_STEPS, TTC_STOPPED_SPEED_THRESHOLD
 from ..drivable import MULTIPLE_LANES, NON_DRIVABLE_AREA
 from ..ego_box import CENTER, EGO_RADIUS, closed_rings
 from ..observation import Observation
-from .relation import is_ahead, is_behind, relative_angle
+from .relation import _AHEAD, _BEHIND, relative_angles
 
 
 @dataclass
@@ -57,21 +57,24 @@ def time_to_collision(states: np.ndarray, coords: np.ndarray, areas: np.ndarray,
     inp, ent = obs.query_same_frame(rings.reshape(-1, 5, 2), centers.reshape(-1, 2), EGO_RADIUS, frames)
     if len(inp) == 0:
         return TTCResult(scores, first)
-    order = np.lexsort((ent, flat_p[inp], flat_k[inp], flat_t[inp]))  # step, projection, proposal
-    ignored: list[set[int]] = [set() for _ in range(b)]
-    for i in order:
-        p, step, e = int(flat_p[inp[i]]), int(flat_t[inp[i]]), int(ent[i])
-        track = int(obs.entry_track[e])
-        if track in ignored[p] or speeds[p, step] < TTC_STOPPED_SPEED_THRESHOLD:
-            continue
-        x, y, h = states[p, step, :3]
-        cx, cy = obs.entry_centroids[e]
-        angle = relative_angle(x, y, h, cx, cy)
-        risky_area = bool(areas[p, step, MULTIPLE_LANES] or areas[p, step, NON_DRIVABLE_AREA]
-                          or in_intersection[p, step])
-        if is_ahead(angle) or (risky_area and not is_behind(angle)):
-            scores[p] = 0.0
-            first[p] = min(first[p], step)
-        else:
-            ignored[p].add(track)
+    # NAVSIM walks the hits in time order (step, projection, proposal) and ignores an object from its first
+    # hit that is no violation on; hits at steps where the ego is (nearly) stopped are skipped without
+    # ignoring. So per (proposal, object) only the first hit at a moving step decides: a violation there
+    # sets TTC 0 at that step; any later violation of that object is later. Vectorised over all hits.
+    order = np.lexsort((ent, flat_p[inp], flat_k[inp], flat_t[inp]))
+    inp, ent = inp[order], ent[order]
+    p, step = flat_p[inp], flat_t[inp]
+    moving = speeds[p, step] >= TTC_STOPPED_SPEED_THRESHOLD
+    inp, ent, p, step = inp[moving], ent[moving], p[moving], step[moving]
+    if len(inp) == 0:
+        return TTCResult(scores, first)
+    track = obs.entry_track[ent]
+    _, first_hit = np.unique(p * len(obs.tokens) + track, return_index=True)
+    p, step, ent = p[first_hit], step[first_hit], ent[first_hit]
+    st = states[p, step]
+    angle = relative_angles(st[:, 0], st[:, 1], st[:, 2], obs.entry_centroids[ent, 0], obs.entry_centroids[ent, 1])
+    risky = areas[p, step, MULTIPLE_LANES] | areas[p, step, NON_DRIVABLE_AREA] | in_intersection[p, step]
+    violation = (angle < _AHEAD) | (risky & ~(angle > _BEHIND))
+    scores[p[violation]] = 0.0
+    np.minimum.at(first, p[violation], step[violation].astype(np.float64))
     return TTCResult(scores, first)
