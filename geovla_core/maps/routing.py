@@ -13,8 +13,6 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from geovla_core.maps.errors import MapError
 from geovla_core.maps.geometry import (
@@ -237,6 +235,8 @@ def _graph(rmap: RoadMap, lane_changes: bool, change_cost: float):
                         rows.append(i), cols.append(index[nb]), w.append(change_cost + 0.5 * lane.length)
                         kind[(i, index[nb])] = name
         n = len(rmap.lane_ids)
+        from scipy.sparse import csr_matrix  # imported when a route is asked for (scipy.sparse costs ~0.3 s)
+
         cache[key] = (index, csr_matrix((w, (rows, cols)), shape=(n, n)), kind)
     return cache[key]
 
@@ -255,6 +255,8 @@ def shortest_route(
     rmap.lane(start), rmap.lane(goal)
     index, matrix, kind = _graph(rmap, lane_changes, float(lane_change_cost))
     i, j = index[start], index[goal]
+    from scipy.sparse.csgraph import dijkstra
+
     _, pred = dijkstra(matrix, directed=True, indices=i, return_predecessors=True)
     if i != j and pred[j] < 0:
         raise MapError(f"{rmap.source_path or rmap.name}: lane {goal} is not reachable from lane {start}")
