@@ -31,11 +31,12 @@ def scene_fingerprint(scene: ScoringScene) -> str:
             e.tire_steering_angle, e.tire_steering_rate, e.angular_velocity, e.angular_acceleration,
             scene.route_lane_ids, scene.centerline.shape, scene.speed_limit_mps,
             [(p.id, p.layer, p.exterior.shape, [r.shape for r in p.interiors]) for p in scene.polygons],
-            [(t.token, t.type, t.length, t.width, t.states.shape) for t in scene.tracks],
+            [(t.token, t.type, t.length, t.width, t.states.shape, t.sizes is not None) for t in scene.tracks],
             None if ref is None else ref.shape)
     h = hashlib.sha256(repr(head).encode())
     parts = [scene.centerline] + [r for p in scene.polygons for r in (p.exterior, *p.interiors)]
     parts += [np.nan_to_num(t.states, nan=1e300) for t in scene.tracks]
+    parts += [np.nan_to_num(t.sizes, nan=1e300) for t in scene.tracks if t.sizes is not None]
     if ref is not None:
         parts.append(ref)
     h.update(np.concatenate([np.ravel(np.asarray(p, dtype=np.float64)) for p in parts]).data)

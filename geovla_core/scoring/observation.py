@@ -43,14 +43,19 @@ class Observation:
         is_agent = np.array([t.is_agent for t in tracks], dtype=bool)
         half = np.array([(t.length / 2.0, t.width / 2.0) for t in tracks])
         et, ef = np.nonzero(seen)  # track-major, frames ascending
-        coords = box_coords(states[et, ef, :2], states[et, ef, 2], half[et, 0], half[et, 1])
+        half_e = half[et]
+        for i, t in enumerate(tracks):  # boxes whose size changes over the frames
+            if t.sizes is not None:
+                rows = et == i
+                half_e[rows] = t.sizes[ef[rows]] / 2.0
+        coords = box_coords(states[et, ef, :2], states[et, ef, 2], half_e[:, 0], half_e[:, 1])
         polys = polygons(coords)
         # the metric cache stores non-agent types as static objects: zero velocity
         speed = np.where(is_agent, np.hypot(first[:, 3], first[:, 4]), 0.0)
         frame_entries = np.full((n, NUM_OBSERVATION_FRAMES), -1, dtype=np.int64)
         frame_entries[et, ef] = np.arange(len(et))
         return cls([t.token for t in tracks], is_agent, speed, first[:, 2].copy(), et, ef, polys,
-                   shapely.get_coordinates(shapely.centroid(polys)), np.hypot(half[et, 0], half[et, 1]),
+                   shapely.get_coordinates(shapely.centroid(polys)), np.hypot(half_e[:, 0], half_e[:, 1]),
                    frame_entries)
 
     def query_same_frame(self, geoms: np.ndarray, centers: np.ndarray, radius: float,

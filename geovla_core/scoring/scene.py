@@ -62,7 +62,9 @@ class EgoInit:
 @dataclass(frozen=True)
 class Track:
     """A logged object: ``states`` is ``(51, 5)`` ``[x, y, heading, vx, vy]`` of the box centre, NaN rows
-    where the object is not observed."""
+    where the object is not observed. ``sizes`` (optional, ``(51, 2)`` length and width per frame) is for
+    boxes whose size changes over the frames (NAVSIM's metric cache interpolates logged boxes); without it
+    every frame's box is ``length`` x ``width``."""
 
     token: str
     type: str
@@ -70,6 +72,7 @@ class Track:
     width: float
     height: float
     states: np.ndarray
+    sizes: np.ndarray | None = None
 
     @property
     def is_agent(self) -> bool:
@@ -119,7 +122,9 @@ class ScoringScene:
             "tracks": [
                 {"track_token": t.token, "type": t.type, "length": t.length, "width": t.width,
                  "height": t.height,
-                 "states": [None if not np.isfinite(s).all() else s.tolist() for s in t.states]}
+                 "states": [None if not np.isfinite(s).all() else s.tolist() for s in t.states],
+                 **({"sizes": [None if not np.isfinite(z).all() else z.tolist() for z in t.sizes]}
+                    if t.sizes is not None else {})}
                 for t in self.tracks
             ],
         }
@@ -190,7 +195,19 @@ def _track(d: Any, where: str) -> Track:
         states[i] = _array([s], f"{where}.states[{i}]", 5, rows=1)[0]
     if not np.isfinite(states).all(axis=1).any():
         raise SceneFormatError(f"{where}.states: the object is never observed")
-    return Track(token, typ, length, width, height, states)
+    sizes = None
+    if d.get("sizes") is not None:
+        sizes_in = d["sizes"]
+        if not isinstance(sizes_in, list) or len(sizes_in) != NUM_OBSERVATION_FRAMES:
+            raise SceneFormatError(f"{where}.sizes: expected {NUM_OBSERVATION_FRAMES} entries (length, width or null)")
+        sizes = np.full((NUM_OBSERVATION_FRAMES, 2), np.nan)
+        for i, z in enumerate(sizes_in):
+            if z is not None:
+                sizes[i] = _array([z], f"{where}.sizes[{i}]", 2, rows=1)[0]
+        observed = np.isfinite(states).all(axis=1)
+        if not np.isfinite(sizes[observed]).all() or (sizes[observed] <= 0).any():
+            raise SceneFormatError(f"{where}.sizes: every observed frame needs a positive length and width")
+    return Track(token, typ, length, width, height, states, sizes)
 
 
 def scene_from_dict(d: Any, where: str = "scene") -> ScoringScene:

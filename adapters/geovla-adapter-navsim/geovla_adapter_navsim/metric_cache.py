@@ -106,6 +106,7 @@ class MetricCacheScene:
         if obj.type not in SCORABLE_TYPES:
             return None
         states = np.full((len(self.observation_tokens), 5), np.nan)
+        sizes = np.full((len(self.observation_tokens), 2), np.nan)
         for i, (tokens, polys) in enumerate(zip(self.observation_tokens, self.observation_polygons)):
             try:
                 j = tokens.index(obj.token)
@@ -115,13 +116,17 @@ class MetricCacheScene:
             cx, cy = 0.5 * (ring[0] + ring[2])
             heading = math.atan2(ring[0, 1] - ring[1, 1], ring[0, 0] - ring[1, 0])
             states[i] = (cx, cy, heading, *obj.velocity)
-        first = np.flatnonzero(np.isfinite(states).all(axis=1))
-        if len(first) == 0:
+            sizes[i] = (math.dist(ring[0], ring[1]), math.dist(ring[0], ring[3]))
+        seen = np.flatnonzero(np.isfinite(states).all(axis=1))
+        if len(seen) == 0:
             return None
         # the first appearance is the stored object itself: take its exact pose (type, speed and heading
         # of the first appearance are what NAVSIM's collision classifier reads)
-        states[first[0], :3] = obj.center
-        return Track(obj.token, obj.type, obj.length, obj.width, obj.height, states)
+        states[seen[0], :3] = obj.center
+        # NAVSIM interpolates logged boxes, so their size may change over the frames; keep it per frame then
+        varying = np.abs(sizes[seen] - (obj.length, obj.width)).max() > 1e-9
+        sizes[seen[0]] = (obj.length, obj.width)
+        return Track(obj.token, obj.type, obj.length, obj.width, obj.height, states, sizes if varying else None)
 
     def _reference_41(self) -> np.ndarray:
         """PDM-Closed's trajectory sampled at t0 + k * 0.1 s, k = 0..40 (rear axle x, y, heading)."""
