@@ -59,3 +59,11 @@ def geovla_register_scene_sources(register) -> None:
 @hookimpl
 def geovla_register_map_sources(register) -> None:
     register("nuplan", NuPlanMapSource(), description="nuPlan GeoPackage maps (.gpkg; lanes, connectors, roadblocks)")
+
+
+@hookimpl
+def geovla_register_scoring_formats(register) -> None:
+    from .raw_scoring import NavsimRawReader
+
+    register("navsim-raw", NavsimRawReader(),
+             description="raw NAVSIM data (navsim_logs/<split>/*.pkl + nuPlan maps): metric caches rebuilt, PDM-Closed")

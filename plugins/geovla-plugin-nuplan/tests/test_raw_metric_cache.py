@@ -190,3 +190,41 @@ def test_pdm_closed_map_falls_back_when_the_route_misses_the_ego():
     assert m.route_roadblock_ids[:3] == ["1", "1001", "3"]
     assert m.starting_lane.id == "12" and m.speed_limit_mps == pytest.approx(13.41)
     assert np.allclose(m.centerline[0, :2], [331000.0 - 250.0, 4689000.0 - 5.25])
+
+
+# ---- geovla evaluate on raw NAVSIM data -----------------------------------------------------------
+
+
+def test_cli_evaluate_scores_raw_navsim_data_like_navsim(tmp_path, capsys):
+    from geovla_core.cli.main import main
+    from geovla_core.scoring import dump_predictions
+    from geovla_core.types import Trajectory
+
+    name = "navsim-raw-b"
+    ref = _navsim_scores(name)
+    cv = {t: Trajectory(raw.constant_velocity_poses().astype(np.float64), 0.5) for t, (raw, _) in scenes(name).items()}
+    dump_predictions(cv, tmp_path / "cv.json")
+    for agent, extra in (("human_agent", ["--human"]), ("constant_velocity_agent", ["--predictions", str(tmp_path / "cv.json")])):
+        out = tmp_path / f"{agent}.csv"
+        assert main(["evaluate", "--metric-cache", str(DATA / name), *extra, "--csv", str(out)]) == 0
+        rows = list(csv.DictReader(out.open()))
+        assert len(rows) == 20
+        for r in rows:
+            assert abs(float(r["score"]) - float(ref[(agent, r["token"])]["score"])) <= TOL_SCORE, (agent, r["token"])
+    assert "scenes: 20  valid: 20  invalid: 0" in capsys.readouterr().out
+
+
+def test_raw_data_without_maps_is_a_clear_error(tmp_path, monkeypatch):
+    from geovla_plugin_nuplan.raw_scoring import NavsimRawReader
+
+    logs = tmp_path / "navsim_logs" / "synthetic"
+    logs.mkdir(parents=True)
+    src = next((DATA / "navsim-raw" / "navsim_logs" / "synthetic").glob("*.pkl"))
+    (logs / src.name).write_bytes(src.read_bytes())
+    monkeypatch.delenv("NUPLAN_MAPS_ROOT", raising=False)
+    reader = NavsimRawReader()
+    assert reader.can_read(tmp_path) and reader.can_read(logs) and reader.can_read(logs / src.name)
+    with pytest.raises(MapError, match="no maps/ folder and NUPLAN_MAPS_ROOT is not set"):
+        reader.load(tmp_path)
+    monkeypatch.setenv("NUPLAN_MAPS_ROOT", str(DATA / "navsim-raw" / "maps"))
+    assert [s.token for s in reader.load(logs / src.name)] == ["f000000000000003"]
