@@ -56,6 +56,9 @@ def run(args: argparse.Namespace) -> int:
     scenes = load_metric_cache(args.metric_cache) if args.metric_cache else load_scenes(args.scenes)
     if not scenes:
         raise ScoringError(f"{args.scenes}: no scenes")
+    if args.human and args.metric_cache:
+        raise ScoringError(f"{args.metric_cache}: a metric cache holds no logged expert trajectory, so --human has "
+                           f"nothing to score; give --predictions (e.g. a NAVSIM submission.pkl)")
     predictions = human_predictions(scenes) if args.human else load_any_predictions(args.predictions)
     options = {"executor": args.executor} if args.executor != "local" else {}
     scorer = factory(workers=args.workers, cache_dir=args.cache_dir, progress=len(scenes) > 50, **options)

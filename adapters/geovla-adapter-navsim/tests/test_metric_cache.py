@@ -173,3 +173,5 @@ def test_missing_cache_folder_and_unknown_layout(tmp_path: Path):
     assert r.returncode == 1 and "no such file or directory" in r.stderr
     r = _evaluate("--metric-cache", str(tmp_path), "--predictions", str(SUBMISSION), cwd=tmp_path)
     assert r.returncode == 1 and "recognises this as a scene cache" in r.stderr and "metadata/*.csv" in r.stderr
+    r = _evaluate("--metric-cache", str(CACHE), "--human", cwd=tmp_path)
+    assert r.returncode == 1 and "holds no logged expert trajectory" in r.stderr
