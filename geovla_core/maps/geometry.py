@@ -14,6 +14,9 @@ Pose = tuple[float, float, float]
 """An ego pose ``(x, y, heading)`` in map coordinates; heading in radians, counter-clockwise from +x."""
 
 
+MAX_ABS_COORD_M = 1e8  # see geovla_core.maps.limits
+
+
 def as_polyline(points: object, *, what: str = "polyline", min_points: int = 2) -> np.ndarray:
     """Return ``points`` as a C-contiguous float64 array of shape (N, 2), N >= ``min_points``.
 
@@ -27,6 +30,10 @@ def as_polyline(points: object, *, what: str = "polyline", min_points: int = 2) 
         raise ValueError(f"{what} needs at least {min_points} points, got {arr.shape[0]}")
     if not np.isfinite(arr).all():
         raise ValueError(f"{what} has non-finite coordinates")
+    big = float(np.abs(arr).max()) if arr.size else 0.0
+    if big > MAX_ABS_COORD_M:
+        raise ValueError(f"{what} has a coordinate of {big:.3g} m, beyond the +-{MAX_ABS_COORD_M:.0e} m a map "
+                         f"frame in metres can hold (is it in another unit or corrupted?)")
     return arr
 
 

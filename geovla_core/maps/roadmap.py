@@ -13,6 +13,7 @@ from shapely.geometry import MultiPolygon, Polygon
 
 from geovla_core.maps.errors import MapError, warn_repaired, where
 from geovla_core.maps.geometry import Pose
+from geovla_core.maps.limits import winding_rad
 from geovla_core.maps.model import (
     Area,
     Crosswalk,
@@ -44,6 +45,17 @@ def _by_id(items: Mapping[str, _T] | Iterable[_T] | None, kind: str, path: str |
     return out
 
 
+def _bounds_swapped(lane: Lane) -> bool:
+    """True when the left bound lies to the right of the centerline and the right bound to its left
+    (measured at each bound's half length)."""
+    from geovla_core.maps.geometry import interpolate
+
+    def side(b) -> float:
+        return float(lane.lateral_offset(interpolate(b.points, 0.5 * b.length, b.arc)))
+
+    return side(lane.left) < -1e-6 and side(lane.right) > 1e-6
+
+
 class RoadMap:
     """A road map in metres. Construction validates it:
 
@@ -51,7 +63,9 @@ class RoadMap:
       must exist, else :class:`MapError` naming the file and the referring element;
     * lane polygons that self-intersect are repaired (``make_valid``) with a
       :class:`~geovla_core.maps.errors.MapWarning` naming the lane; an empty lane polygon is a
-      :class:`MapError`.
+      :class:`MapError`;
+    * a lane turning through more than a full circle (its outline overlaps itself) is a :class:`MapError`;
+    * a lane whose left and right bounds are swapped is read with them swapped back, with a warning.
 
     Lanes are kept in insertion order; ``lane_ids[i]`` is the lane of spatial-index entry ``i``.
     """
@@ -95,6 +109,15 @@ class RoadMap:
             for kind, ref in (("left neighbour", lane.left_neighbor), ("right neighbour", lane.right_neighbor)):
                 if ref is not None and ref not in lanes:
                     raise MapError(f"{self._where(f'lane {lid}')}: {kind} {ref!r} does not exist")
+            turn = winding_rad(lane.segment_headings)
+            if turn > 2 * np.pi + 0.05:
+                raise MapError(f"{self._where(f'lane {lid}')}: turns through {np.degrees(turn):.0f} degrees over "
+                               f"{lane.length:.0f} m, more than a full circle, so its outline overlaps itself")
+            if _bounds_swapped(lane):
+                lane.left, lane.right = lane.right, lane.left
+                if warn:
+                    warn_repaired(self.source_path, f"lane {lid}", "left and right bounds are swapped (the left "
+                                  "bound lies right of the driving direction); read them the other way round")
             poly = lane.polygon
             if poly.is_empty or poly.area <= 0.0:
                 raise MapError(f"{self._where(f'lane {lid}')}: empty lane polygon (left and right bounds coincide)")

@@ -72,7 +72,7 @@ def test_load_map_dispatches_by_suffix(registered, tmp_path):
 def test_unsupported_format_lists_known_sources(registered, tmp_path):
     f = tmp_path / "x.kml"
     f.write_text("<kml/>")
-    with pytest.raises(MapError, match=r"x\.kml: unsupported map format; known map sources: commonroad \(\.xml\), opendrive \(\.xodr\), straightjson \(\.road\.json\)"):
+    with pytest.raises(MapError, match=r"x\.kml: unsupported map format \(XML, but no reader knows its root element\); known map sources: commonroad \(\.xml\), opendrive \(\.xodr\), straightjson \(\.road\.json\)"):
         load_map(f)
     with pytest.raises(MapError, match="no such map file"):
         load_map(tmp_path / "missing.xml")

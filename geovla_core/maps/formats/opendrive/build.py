@@ -35,6 +35,7 @@ from geovla_core.maps import (
     RoadMap,
 )
 from geovla_core.maps.formats.opendrive._xml import Ctx, parse_root
+from geovla_core.maps.limits import check_lane_length
 from geovla_core.maps.formats.opendrive.objects import read_crosswalks
 from geovla_core.maps.formats.opendrive.roads import (
     KEPT_TYPES,
@@ -166,6 +167,19 @@ def _link_tapers(kept: dict, widths: dict, succ: dict, pred: dict) -> None:
                 break
 
 
+def _check_budget(roads: dict[str, RoadRec], ctx: Ctx) -> None:
+    """Before sampling anything: the lane length the file asks for is bounded (see maps.limits), and a lane
+    section that starts beyond its road's end (it would silently give no lanes) is named."""
+    total = 0.0
+    for road in roads.values():
+        for sec in road.sections:
+            if sec.s1 - sec.s0 <= 1e-6 and any(i != 0 for i in sec.lanes):
+                _warn(ctx, f"road {road.id}, laneSection {sec.index}: starts at or beyond the road's end "
+                           f"(length {road.ref.length:g} m); its lanes are dropped")
+            total += (sec.s1 - sec.s0) * sum(1 for i in sec.lanes if i != 0)
+    check_lane_length(ctx.path, total, f"{len(roads)} roads")
+
+
 def read_opendrive(path: Path, resolution: float = 0.5) -> RoadMap:
     """Read ``path`` into a :class:`RoadMap` (see the module docstring for the mapping)."""
     if not resolution > 0:
@@ -184,6 +198,7 @@ def read_opendrive(path: Path, resolution: float = 0.5) -> RoadMap:
         raise MapError(f"{ctx.path}: no <road> elements")
     junction_ids, connections = _connections(root, ctx)
     check_references(roads, junction_ids, connections, ctx)
+    _check_budget(roads, ctx)
 
     # -- geometry: one Lane per kept lane of each section ------------------------------------------
     kept: dict[tuple[str, int, int], dict] = {}
