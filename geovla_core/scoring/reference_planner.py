@@ -102,7 +102,9 @@ def forecast_tracks(tracks: tuple[Track, ...] | list[Track], initial_state: np.n
     groups = [static]
     for kind, cap in zip(_DYNAMIC_ORDER, config.max_dynamic_objects):
         groups.append(sorted((t for t in seen if t.type == kind), key=dist)[:cap])
-    chosen = [t for g in groups for t in g]
+    # the t0 box is forecast: its size too, where a track's size changes over the frames
+    chosen = [t if t.sizes is None else replace(t, length=float(t.sizes[0, 0]), width=float(t.sizes[0, 1]), sizes=None)
+              for g in groups for t in g]
     # objects overlapping the ego at t0 are "collided" and ignored by the planner from then on
     ego_poly = polygons(ego_coords(initial_state[None, None, :3]))[0, 0]
     first = np.array([t.states[0] for t in chosen])
