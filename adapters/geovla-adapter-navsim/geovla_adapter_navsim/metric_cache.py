@@ -294,14 +294,19 @@ class _Reader:
         maps = self.field(obs, "_occupancy_maps", "observation")
         if not isinstance(maps, list) or not maps:
             raise self.fail("observation._occupancy_maps: expected a non-empty list")
+        # NAVSIM's scorer skips red-light polygons (token contains _red_light_token) and the tracks in
+        # _collided_track_ids in both NC and TTC: leaving them out of the observation is the same
+        red = str(obs.get("_red_light_token") or "red_light")
+        collided = {str(t) for t in (obs.get("_collided_track_ids") or [])}
         tokens, polys = [], []
         for i, m in enumerate(maps):
             om = self.obj(m, "PDMOccupancyMap", f"observation._occupancy_maps[{i}]")
             if len(om.args) < 2 or len(om.args[0]) != len(om.args[1]):
                 raise self.fail(f"observation._occupancy_maps[{i}]: expected (tokens, geometries) of equal length")
-            tokens.append(tuple(str(t) for t in om.args[0]))
-            polys.append(np.array([self.polygon(g, f"observation._occupancy_maps[{i}][{j}]")
-                                   for j, g in enumerate(om.args[1])], dtype=object))
+            keep = [j for j, t in enumerate(om.args[0]) if red not in str(t) and str(t) not in collided]
+            tokens.append(tuple(str(om.args[0][j]) for j in keep))
+            polys.append(np.array([self.polygon(om.args[1][j], f"observation._occupancy_maps[{i}][{j}]")
+                                   for j in keep], dtype=object))
         unique = self.field(obs, "_unique_objects", "observation")
         if not isinstance(unique, dict):
             raise self.fail("observation._unique_objects: expected a dict")

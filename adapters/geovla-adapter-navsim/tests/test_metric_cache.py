@@ -175,3 +175,38 @@ def test_missing_cache_folder_and_unknown_layout(tmp_path: Path):
     assert r.returncode == 1 and "recognises this as a scene cache" in r.stderr and "metadata/*.csv" in r.stderr
     r = _evaluate("--metric-cache", str(CACHE), "--human", cwd=tmp_path)
     assert r.returncode == 1 and "holds no logged expert trajectory" in r.stderr
+
+
+def test_red_light_polygons_and_collided_tracks_are_left_out_as_navsim_skips_them():
+    """NAVSIM's NC and TTC skip tokens containing the observation's red-light token and the tracks in
+    _collided_track_ids; a cache holding them scores as one without them."""
+    import shapely
+
+    from geovla_adapter_navsim.allowlist import METRIC_CACHE_GLOBALS
+    from geovla_adapter_navsim.metric_cache import _Reader
+    from geovla_adapter_navsim.submission import read_submission
+    from geovla_core.io import safe_load
+    from geovla_core.scoring import PDMScorer
+
+    token = "s1_005_collide_front_moving_straight"
+    path = CACHE / "navsim-ref-seed1" / "unknown" / token / "metric_cache.pkl"
+    plain = read_metric_cache(path)
+    root = safe_load(path, METRIC_CACHE_GLOBALS)
+    obs = root.state["observation"]
+    ex, ey = plain.ego_center[:2]
+    for m in obs.state["_occupancy_maps"]:  # a red light right over the ego's path, in every frame
+        m.args[0].append("red_light_lane_7")
+        m.args[1].append(shapely.box(ex - 5, ey - 5, ex + 60, ey + 5))
+    first = next(t for ts in plain.observation_tokens for t in ts)
+    obs.state["_collided_track_ids"] = [first]
+    cache = _Reader(path).metric_cache(root, token, "log", "unknown")
+    assert all("red_light" not in t and t != first for ts in cache.observation_tokens for t in ts)
+    assert first not in {t.token for t in cache.to_scoring_scene().tracks}
+    # the red light alone changes nothing: NAVSIM's score for this scene
+    obs.state["_collided_track_ids"] = []
+    cache = _Reader(path).metric_cache(root, token, "log", "unknown")
+    pred = {token: read_submission(SUBMISSION)[token]}
+    score = PDMScorer().score([cache.to_scoring_scene()], pred).scenes[0]
+    ref = next(r for r in csv.DictReader(open(SCORES)) if r["token"] == token)
+    assert score.score == pytest.approx(float(ref["score"]), abs=1e-9)
+    assert score.nc == float(ref["no_at_fault_collisions"])
