@@ -52,3 +52,19 @@ def test_scoring_on_ray_is_byte_identical_to_local(ray_instance, tmp_path):
     assert local.summary()["n_invalid"] == 2
     assert json.dumps(local.summary(), sort_keys=True) == json.dumps(on_ray.summary(), sort_keys=True)
     assert ray.is_initialized()  # an executor that did not start Ray leaves it running
+
+
+def _tree_bytes(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_scene_build_on_ray_is_byte_identical_to_local(ray_instance, tmp_path):
+    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
+    from geovla_core.scenes.camera import CameraConfig
+
+    maps = [p for p in bundled_map_files() if p.suffix == ".xml"][:1] + [p for p in bundled_map_files() if p.suffix == ".xodr"][:1]
+    cfg = dict(maps=maps, n=30, seed=5, camera=CameraConfig(height=32, width=64, supersample=1))
+    build_dataset(BuildConfig(**cfg), tmp_path / "local")
+    build_dataset(BuildConfig(**cfg, executor="ray", workers=2), tmp_path / "ray")
+    local, on_ray = _tree_bytes(tmp_path / "local"), _tree_bytes(tmp_path / "ray")
+    assert len(local) > 10 and local == on_ray

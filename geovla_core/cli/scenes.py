@@ -28,6 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="maps (name, file name or stem) whose scenes get split 'holdout' instead of 'train'; "
                         "with --source: split names (e.g. test) whose scenes are held out")
     b.add_argument("--workers", type=int, default=1, help="worker processes (the result does not depend on it)")
+    b.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="run the build on local processes (default) or a Ray cluster (pip install \"geovla-core[ray]\"; "
+                   "RAY_ADDRESS picks the cluster, else a local instance); the dataset is the same")
     b.add_argument("--no-logged", action="store_true", help="only generated scenes")
     b.add_argument("--size", default="64x128", metavar="HxW", help="image size (default 64x128)")
     b.add_argument("--overwrite", action="store_true", help="replace an existing dataset in --out")
@@ -113,7 +116,7 @@ def run_build(args: argparse.Namespace) -> int:
         args.n = 2000
     cfg = BuildConfig(maps=_map_files(args.maps), n=args.n, seed=args.seed, holdout=list(args.holdout),
                       camera=CameraConfig(height=h, width=w), include_logged=not args.no_logged,
-                      workers=args.workers)
+                      workers=args.workers, executor=args.executor)
     t0 = time.perf_counter()
     with tqdm(total=args.n, unit="scene", desc="scenes") as bar:
         manifest = build_dataset(cfg, args.out, overwrite=args.overwrite, progress=bar.update)

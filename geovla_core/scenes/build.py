@@ -59,6 +59,9 @@ class BuildConfig:
     skip_holdout: bool = False
     #: inserted into generated scenes' tokens (``<map>-gen-<tag>-<index>``) so two builds never share a token
     token_tag: str = ""
+    #: where the tasks run: ``local`` (``workers`` processes) or ``ray`` (:mod:`geovla_core.executors`);
+    #: the dataset is byte-identical either way
+    executor: str = "local"
 
 
 def render_scene(scene: Scene, rmap, camera: Camera) -> Scene:
@@ -153,6 +156,12 @@ def iter_scenes(cfg: BuildConfig) -> tuple[int, Iterable[list[Scene]], dict[str,
             "requested": cfg.n}
 
     def run() -> Iterable[list[Scene]]:
+        if cfg.executor != "local":
+            from ..executors import get_executor
+
+            with get_executor(cfg.executor, cfg.workers) as ex:
+                yield from ex.map(_task, tasks)
+            return
         if cfg.workers <= 1:
             for t in tasks:
                 yield _task(t)
