@@ -168,7 +168,8 @@ def geovla_register_scoring_formats(register: Register) -> None:
             ``kind: str`` (``"scenes"`` or ``"predictions"``), ``can_read(path) -> bool`` (cheap: looks at
             names and magic bytes) and ``load(path)``, returning a list of
             :class:`geovla_core.scoring.ScoringScene` (``"scenes"``) or ``{token: Trajectory}``
-            (``"predictions"``); bad input raises a :class:`geovla_core.GeovlaError` naming the file.
+            (``"predictions"``); bad input raises a :class:`geovla_core.GeovlaError` naming the file. A
+        ``load`` with a ``workers`` keyword gets ``geovla evaluate --workers``.
 
     Returns: nothing.
 

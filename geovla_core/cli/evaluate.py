@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from ..scoring.from_scene import human_predictions
 
     factory = get_registry("scorer").get(args.scorer)
-    scenes = load_metric_cache(args.metric_cache) if args.metric_cache else load_scenes(args.scenes)
+    scenes = load_metric_cache(args.metric_cache, workers=args.workers) if args.metric_cache else load_scenes(args.scenes)
     if not scenes:
         raise ScoringError(f"{args.scenes}: no scenes")
     if args.human and args.metric_cache:

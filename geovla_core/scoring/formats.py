@@ -8,6 +8,7 @@ what the path looks like.
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +34,9 @@ def readers(kind: str) -> list[Any]:
     return [e for e in get_registry("scoring_format") if getattr(e.obj, "kind", None) == kind]
 
 
-def load_foreign(path: str | Path, kind: str) -> Any:
-    """``load(path)`` of the first reader of ``kind`` whose ``can_read(path)`` is true."""
+def load_foreign(path: str | Path, kind: str, workers: int = 1) -> Any:
+    """``load(path)`` of the first reader of ``kind`` whose ``can_read(path)`` is true (``workers`` is passed
+    to a ``load`` that accepts it)."""
     path = Path(path)
     if not path.exists():
         raise ScoringError(f"{path}: no such file or directory")
@@ -47,6 +49,8 @@ def load_foreign(path: str | Path, kind: str) -> Any:
             skipped.append(f"{entry.name} (plugin {entry.plugin}) failed in can_read: {type(exc).__name__}: {exc}")
             continue
         if ok:
+            if workers > 1 and "workers" in inspect.signature(entry.obj.load).parameters:
+                return entry.obj.load(path, workers=workers)
             return entry.obj.load(path)
     names = [e.name for e in readers(kind)]
     extra = f"; {'; '.join(skipped)}" if skipped else ""
@@ -57,9 +61,9 @@ def load_foreign(path: str | Path, kind: str) -> Any:
                        f"{', '.join(names) or 'none installed'}); {_hint(path, kind)}{extra}")
 
 
-def load_metric_cache(path: str | Path) -> list:
+def load_metric_cache(path: str | Path, workers: int = 1) -> list:
     """Scoring scenes of a foreign scene cache (``geovla evaluate --metric-cache``)."""
-    scenes = load_foreign(path, "scenes")
+    scenes = load_foreign(path, "scenes", workers=workers)
     if not scenes:
         raise ScoringError(f"{path}: the scene cache holds no scenes")
     return list(scenes)

@@ -391,13 +391,31 @@ def _resolve(rel: Path, cache_dir: Path, where: str) -> Path:
     raise MetricCacheError(f"{where}: cache file {rel} not found under {cache_dir}")
 
 
+def _read_one(item: tuple[str, Path]) -> MetricCacheScene:
+    token, f = item
+    rel = f.parts
+    return read_metric_cache(f, token=token, log_name=rel[-4] if len(rel) >= 4 else "",
+                             scenario_type=rel[-3] if len(rel) >= 3 else "")
+
+
+def _scene_one(item: tuple[str, Path]):
+    return _read_one(item).to_scoring_scene()
+
+
 def iter_metric_cache(cache_dir: str | Path) -> Iterator[MetricCacheScene]:
-    for token, f in cache_files(cache_dir):
-        rel = f.parts
-        yield read_metric_cache(f, token=token, log_name=rel[-4] if len(rel) >= 4 else "",
-                                scenario_type=rel[-3] if len(rel) >= 3 else "")
+    for item in cache_files(cache_dir):
+        yield _read_one(item)
 
 
-def load_metric_cache(cache_dir: str | Path) -> list:
-    """Every scene of a metric-cache folder as core :class:`~geovla_core.scoring.ScoringScene` objects."""
-    return [m.to_scoring_scene() for m in iter_metric_cache(cache_dir)]
+def load_metric_cache(cache_dir: str | Path, workers: int = 1) -> list:
+    """Every scene of a metric-cache folder as core :class:`~geovla_core.scoring.ScoringScene` objects, in the
+    metadata's order; ``workers > 1`` reads the files in that many processes."""
+    items = cache_files(cache_dir)
+    if workers <= 1 or len(items) < 2 * workers:
+        return [_scene_one(i) for i in items]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else None)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        return list(pool.map(_scene_one, items, chunksize=max(1, len(items) // (8 * workers))))

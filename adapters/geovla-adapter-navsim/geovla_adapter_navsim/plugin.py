@@ -27,11 +27,11 @@ class MetricCacheReader:
             return path.name == "metric_cache.pkl"
         return path.is_dir() and (any((path / "metadata").glob("*.csv")) or any(path.glob("*/*/*/metric_cache.pkl")))
 
-    def load(self, path: Path) -> list:
+    def load(self, path: Path, workers: int = 1) -> list:
         from .metric_cache import load_metric_cache, read_metric_cache
 
         path = Path(path)
-        return [read_metric_cache(path).to_scoring_scene()] if path.is_file() else load_metric_cache(path)
+        return [read_metric_cache(path).to_scoring_scene()] if path.is_file() else load_metric_cache(path, workers)
 
 
 class SubmissionReader:

@@ -42,3 +42,15 @@ def test_real_caches_score_like_navsim(name: str, n: int):
         assert s.valid, s.reason
         for ours, theirs in METRICS.items():
             assert getattr(s, ours) == pytest.approx(float(navsim[s.token][theirs]), abs=1e-6), (s.token, ours)
+
+
+def test_reading_in_worker_processes_gives_the_same_scenes():
+    from geovla_adapter_navsim.metric_cache import load_metric_cache
+
+    root = REAL / "navsim-raw-b" / "metric_cache"
+    one, two = load_metric_cache(root), load_metric_cache(root, workers=2)
+    assert [s.token for s in one] == [s.token for s in two] and len(one) == 20
+    for a, b in zip(one, two):
+        assert a.ego == b.ego and np.array_equal(a.reference_trajectory, b.reference_trajectory)
+        assert [t.token for t in a.tracks] == [t.token for t in b.tracks]
+        assert all(np.array_equal(x.states, y.states, equal_nan=True) for x, y in zip(a.tracks, b.tracks))
