@@ -129,6 +129,21 @@ def main() -> None:
         build = f"{res.cache_build_s:.2f}" if res.cache_build_s is not None else "-"
         size = f"{res.cache_bytes / 1e6:.2f}" if res.cache_bytes else "-"
         print(f"{'feature cache' if cached else 'recompute':<14}{res.samples_per_s:>16.1f}{build:>15}{size:>10}{wall:>14.1f}")
+        if cached:
+            cache_size_ratio(work / f"stage2_{cached}" / "feature_cache")
+
+
+def cache_size_ratio(directory) -> None:
+    """The cache against a float32 cache of every sample's full sequence padded to the longest one (what a
+    padded full-precision cache, as ReCogDrive's, holds)."""
+    from geovla_core.recipe.feature_cache import FeatureCache
+
+    cache = FeatureCache(directory)
+    n, d = int(cache.meta["num_samples"]), int(cache.meta["hidden_size"])
+    longest = int(np.diff(cache.offsets).max())
+    full = n * longest * d * 4
+    print(f"feature cache {cache.nbytes / 1e6:.2f} MB vs float32 full-sequence cache {full / 1e6:.2f} MB "
+          f"({n} samples x {longest} tokens x {d}): ratio {cache.nbytes / full:.3f} (goal <= 0.25)")
 
 
 if __name__ == "__main__":

@@ -97,6 +97,11 @@ class ScoringScene:
     speed_limit_mps: float | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
 
+    def __reduce__(self):
+        # pickled packed (a few flat arrays instead of one small array per polygon and track): sending
+        # scenes to worker processes costs ~10x less than pickling the dataclass tree
+        return _unpack_scene, (_pack_scene(self),)
+
     def to_dict(self) -> dict[str, Any]:
         """Inverse of :func:`scene_from_dict` (the ``navsim-ref-scene/1`` JSON object)."""
         e = self.ego
@@ -279,3 +284,30 @@ def scene_from_dict(d: Any, where: str = "scene") -> ScoringScene:
         tracks=tracks, reference_trajectory=ref_arr, agent_trajectory=agent_arr, agent_interval_s=interval,
         expert_trajectory=expert_arr, expert_interval_s=expert_interval, speed_limit_mps=speed_v, meta=dict(meta) if isinstance(meta, Mapping) else {},
     )
+
+
+def _pack_scene(s: ScoringScene) -> tuple:
+    rings = [r for p in s.polygons for r in (p.exterior, *p.interiors)]
+    coords = np.concatenate(rings) if rings else np.zeros((0, 2))
+    ring_len = np.array([len(r) for r in rings], dtype=np.int64)
+    poly_rings = np.array([1 + len(p.interiors) for p in s.polygons], dtype=np.int64)
+    polys = ([p.id for p in s.polygons], [p.layer for p in s.polygons], coords, ring_len, poly_rings)
+    t = s.tracks
+    tracks = ([x.token for x in t], [x.type for x in t], np.array([(x.length, x.width, x.height) for x in t]),
+              np.stack([x.states for x in t]) if t else np.zeros((0, NUM_OBSERVATION_FRAMES, 5)))
+    rest = {k: getattr(s, k) for k in ("token", "route_lane_ids", "centerline", "ego", "reference_trajectory",
+                                       "agent_trajectory", "agent_interval_s", "expert_trajectory",
+                                       "expert_interval_s", "speed_limit_mps", "meta")}
+    return polys, tracks, rest
+
+
+def _unpack_scene(packed: tuple) -> ScoringScene:
+    (ids, layers, coords, ring_len, poly_rings), (tokens, types, dims, states), rest = packed
+    rings = np.split(coords, np.cumsum(ring_len)[:-1]) if len(ring_len) else []
+    polygons, k = [], 0
+    for pid, layer, n in zip(ids, layers, poly_rings.tolist()):
+        polygons.append(MapPolygon(pid, layer, rings[k], tuple(rings[k + 1:k + n])))
+        k += n
+    tracks = tuple(Track(tok, typ, float(d[0]), float(d[1]), float(d[2]), st)
+                   for tok, typ, d, st in zip(tokens, types, dims, states))
+    return ScoringScene(polygons=tuple(polygons), tracks=tracks, **rest)
