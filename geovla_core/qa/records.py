@@ -246,8 +246,12 @@ def read_records(
 
 def iter_jsonl(path: Path) -> Iterator[tuple[int, Any]]:
     """``(line_number, decoded_object)`` for each non-empty line; errors name the line."""
-    with open(path, encoding="utf-8") as fh:
-        for lineno, line in enumerate(fh, start=1):
+    with open(path, "rb") as fh:
+        for lineno, raw in enumerate(fh, start=1):
+            try:
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                raise DatasetError(f"{path}:{lineno}: not UTF-8 text (Geo-QA files are UTF-8 JSON Lines)") from None
             if line.strip():
                 try:
                     yield lineno, json.loads(line)

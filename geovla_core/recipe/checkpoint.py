@@ -125,20 +125,25 @@ def load_checkpoint(path: str | Path) -> Checkpoint:
             tensors = {k: fh.get_tensor(k) for k in fh.keys()}
     except (OSError, KeyError, json.JSONDecodeError, Exception) as exc:  # safetensors raises its own types
         raise CheckpointError(f"{path}: not a readable geovla checkpoint ({type(exc).__name__}: {exc})") from None
-    params = {k[len("param/"):]: v for k, v in tensors.items() if k.startswith("param/")}
-    state: dict[int, dict[str, Any]] = {int(k): {} for k in header["optimizer_state_keys"]}
-    for k, v in tensors.items():
-        if k.startswith("optim/"):
-            _, idx, key = k.split("/", 2)
-            state[int(idx)][key] = v
-    for idx, extra in header["optimizer_scalars"].items():
-        state[int(idx)].update(extra)
-    rng = []
-    for rank, st in enumerate(header["rng"]):
-        rng.append({"torch": tensors[f"rng/{rank}/torch"], "numpy": st["numpy"], "python": st["python"],
-                    "cuda": [tensors[f"rng/{rank}/cuda{i}"] for i in range(st["cuda"])]})
-    optimizer = {"state": state, "param_groups": header["optimizer_groups"]}
-    return Checkpoint(header["step"], params, optimizer, header["scheduler"], rng, header["meta"], path)
+    try:
+        params = {k[len("param/"):]: v for k, v in tensors.items() if k.startswith("param/")}
+        state: dict[int, dict[str, Any]] = {int(k): {} for k in header["optimizer_state_keys"]}
+        for k, v in tensors.items():
+            if k.startswith("optim/"):
+                _, idx, key = k.split("/", 2)
+                state[int(idx)][key] = v
+        for idx, extra in header["optimizer_scalars"].items():
+            state[int(idx)].update(extra)
+        rng = []
+        for rank, st in enumerate(header["rng"]):
+            rng.append({"torch": tensors[f"rng/{rank}/torch"], "numpy": st["numpy"], "python": st["python"],
+                        "cuda": [tensors[f"rng/{rank}/cuda{i}"] for i in range(st["cuda"])]})
+        optimizer = {"state": state, "param_groups": header["optimizer_groups"]}
+        step, scheduler, meta = int(header["step"]), header["scheduler"], dict(header.get("meta") or {})
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise CheckpointError(f"{path}: not a readable geovla checkpoint (its header is incomplete: missing or "
+                              f"malformed {exc})") from None
+    return Checkpoint(step, params, optimizer, scheduler, rng, meta, path)
 
 
 def latest_checkpoint(directory: str | Path) -> Checkpoint | None:

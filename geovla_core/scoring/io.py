@@ -4,6 +4,7 @@ scene dataset directory (converted with :mod:`.from_scene`)."""
 from __future__ import annotations
 
 import gzip
+import zlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -16,11 +17,16 @@ def iter_scene_file(path: str | Path) -> Iterator[ScoringScene]:
     """Scenes of a JSONL file; a line may be a scene object or ``{"scene": {...}, ...}`` (the fixtures)."""
     path = Path(path)
     opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "rt", encoding="utf-8") as f:
-        for where, obj in json_lines(f, path, SceneFormatError):
-            if isinstance(obj, dict) and isinstance(obj.get("scene"), dict):
-                obj = obj["scene"]
-            yield scene_from_dict(obj, where=where)
+    try:
+        with opener(path, "rt", encoding="utf-8") as f:
+            for where, obj in json_lines(f, path, SceneFormatError):
+                if isinstance(obj, dict) and isinstance(obj.get("scene"), dict):
+                    obj = obj["scene"]
+                yield scene_from_dict(obj, where=where)
+    except (EOFError, gzip.BadGzipFile, zlib.error) as exc:
+        raise SceneFormatError(f"{path}: truncated or corrupt gzip file ({exc})") from None
+    except UnicodeDecodeError:
+        raise SceneFormatError(f"{path}: not UTF-8 text (scene files are UTF-8 JSON Lines)") from None
 
 
 def load_scenes(path: str | Path) -> list[ScoringScene]:

@@ -100,7 +100,10 @@ def load_predictions(path: str | Path) -> dict[str, dict]:
     path = Path(path)
     if not path.is_file():
         raise PredictionError(f"{path}: predictions file not found")
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise PredictionError(f"{path}: not UTF-8 text (predictions files are UTF-8 JSON)") from None
     out: dict[str, dict] = {}
     if path.suffix == ".jsonl":
         for where, obj in json_lines(text.splitlines(), path, PredictionError):

@@ -1,0 +1,6 @@
+from geovla_core import hookimpl
+geovla_api = '>=1.0,<2'
+
+@hookimpl
+def geovla_register_planners(register):
+    register('bad name!', lambda config=None: None)

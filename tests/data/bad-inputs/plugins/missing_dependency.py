@@ -1,0 +1,1 @@
+import geovla_no_such_dependency
