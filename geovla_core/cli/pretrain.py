@@ -11,7 +11,7 @@ import json
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("pretrain", help="stage 1: geometry-aware pretraining of a backbone on Geo-QA")
-    p.add_argument("config", help="YAML config (see geovla_core/configs/pretrain.yaml)")
+    p.add_argument("config", help="a YAML config, or a bundled one by name (pretrain, pretrain_tiny)")
     p.add_argument("overrides", nargs="*", help="OmegaConf dotlist overrides, e.g. optim.lr=1e-4 data.path=geoqa/")
     p.add_argument("--output", "-o", default="runs/stage1", help="output directory (default: runs/stage1)")
     p.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --output")

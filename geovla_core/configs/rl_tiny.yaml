@@ -4,8 +4,7 @@ planner:
   name: recogdrive
   pretrained: runs/finetune_tiny/planner   # the stage-2 planner to improve
 data:
-  scenes: null
-  split: train
+  scenes: null             # a scene dataset directory (geovla scenes build); the train split
 rl:
   preset: diffgrpo          # ReCogDrive's DiffGRPO; grpo for token decoders (DynVLA's RFT: KL 1e-3)
   steps: 20
@@ -15,5 +14,3 @@ rl:
   checkpoint_every: 10
   optim:
     lr: 1.0e-4
-scoring:
-  workers: 1

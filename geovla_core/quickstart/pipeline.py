@@ -22,31 +22,10 @@ from ..atomic import atomic_write_text
 from ..errors import ConfigError
 from ..jsonout import dumps
 from ..plugins import get_registry
+from .config import load_quickstart_config  # noqa: F401  (re-exported)
 from .report import REFERENCE, Row, format_rows, paired_difference
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "quickstart.yaml"
 PLANNER_LABELS = {"recogdrive": "ReCogDrive", "dynvla": "DynVLA", "template": "Template MLP"}
-
-
-def load_quickstart_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Any:
-    """The quickstart config (OmegaConf) from the bundled defaults, an optional YAML and dotlist overrides."""
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
-    from ..yamlload import check_types_like, load_yaml
-
-    try:
-        layers = [OmegaConf.load(DEFAULT_CONFIG)]
-        if path is not None:
-            layers.append(load_yaml(path))
-        bad = [o for o in overrides if "=" not in o]
-        if bad:
-            raise ConfigError(f"override {bad[0]!r} must look like key=value (e.g. scenes.n=800)")
-        merged = OmegaConf.merge(*layers, OmegaConf.from_dotlist(list(overrides)))
-        check_types_like(layers[0], merged, "quickstart config")
-        return merged
-    except OmegaConfBaseException as exc:
-        raise ConfigError(f"quickstart config: {exc}") from None
 
 
 @dataclass

@@ -110,37 +110,13 @@ class RLConfig:
 
 def load_rl_config(source: Any = None, overrides: Sequence[str] = ()) -> RLConfig:
     """A validated :class:`RLConfig` from a YAML path, dict or config plus dotlist overrides; a ``preset``
-    supplies its values for every field the source does not set."""
-    from omegaconf import DictConfig, OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
+    supplies its values for every field the source does not set (:func:`geovla_core.config.load_config`)."""
+    from ..config import load_config
 
-    where = f"{source}: " if isinstance(source, (str, Path)) else ""
-    try:
-        if isinstance(source, (str, Path)):
-            if not Path(source).is_file():
-                raise ConfigError(f"{source}: config file not found")
-            layers = [OmegaConf.load(source)]
-        elif isinstance(source, RLConfig):
-            layers = [OmegaConf.structured(source)]
-        elif isinstance(source, (dict, DictConfig)):
-            layers = [OmegaConf.create(source) if isinstance(source, dict) else source]
-        elif source is None:
-            layers = []
-        else:
-            raise ConfigError(f"an RL config must be a path, dict or RLConfig, got {type(source).__name__}")
-        bad = [o for o in overrides if "=" not in o]
-        if bad:
-            raise ConfigError(f"override {bad[0]!r} must look like key=value (e.g. group=8)")
-        layers.append(OmegaConf.from_dotlist(list(overrides)))
-        preset = OmegaConf.merge(*layers).get("preset") if layers else None
-        if preset is not None and preset not in PRESETS:
-            raise ConfigError(f"{where}preset {preset!r} is not one of {sorted(PRESETS)}")
-        base = [OmegaConf.create(PRESETS[preset])] if preset else []
-        cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(RLConfig), *base, *layers))
-    except OmegaConfBaseException as exc:
-        key = getattr(exc, "full_key", None)
-        raise ConfigError(f"{where}{'key ' + repr(key) + ': ' if key else ''}{getattr(exc, 'msg', exc)}") from None
-    return cfg.validate()
+    named = load_config(RLConfig, source, overrides=overrides)  # validated: the preset is a known one
+    if named.preset is None or isinstance(source, RLConfig):
+        return named
+    return load_config(RLConfig, PRESETS[named.preset], source, overrides=overrides)
 
 
 @dataclass

@@ -32,7 +32,7 @@ import torch
 from ..errors import ConfigError, DatasetError, ValidationError
 from ..planner import check_planner, images_to_tensor
 from ..types import PlanningInput, Trajectory, stack_inputs
-from .config import OptimSettings
+from .config import CacheSettings, OptimSettings, Stage2Config, load_stage2_config  # noqa: F401 (re-exported)
 from .distributed import pick_device
 from .feature_cache import FeatureCache, build_feature_cache, open_if_valid
 from ..seeding import isolated_rng
@@ -42,78 +42,6 @@ from .optim import autocast, build_optimizer, build_scheduler, clip_gradients
 from .runlog import RunLog
 
 Callback = Callable[[int, dict[str, Any]], None]
-
-
-@dataclass
-class CacheSettings:
-    enabled: bool = False
-    dir: str | None = None  # default: <output_dir>/feature_cache
-    reuse: bool = True  # reuse a complete cache built for the same backbone weights and data
-
-
-@dataclass
-class Stage2Config:
-    seed: int = 0
-    epochs: int = 10
-    max_steps: int | None = None  # optimiser steps; overrides epochs
-    batch_size: int = 16
-    encode_batch_size: int = 32  # backbone forward passes when building the cache
-    device: str = "auto"
-    amp: bool = True  # bfloat16 autocast on GPU only
-    log_every: int = 1
-    progress: bool = True
-    verify_frozen: bool = True
-    save_planner: bool = True  # planner.save_pretrained(<output_dir>/planner) when the planner can save
-    checkpoint_every: int = 0  # optimiser steps between checkpoints in <output_dir>/checkpoints (0: none)
-    keep_checkpoints: int = 2  # newest checkpoints kept on disk
-    optim: OptimSettings = field(default_factory=lambda: OptimSettings(
-        lr=1e-4, weight_decay=1e-4, betas=[0.9, 0.95], warmup_steps=0, grad_clip=1.0))
-    cache: CacheSettings = field(default_factory=CacheSettings)
-
-    def validate(self) -> Stage2Config:
-        checks = [(self.epochs >= 1 or self.max_steps, "epochs must be >= 1"),
-                  (self.max_steps is None or self.max_steps >= 1, "max_steps must be >= 1"),
-                  (self.batch_size >= 1, "batch_size must be >= 1"),
-                  (self.encode_batch_size >= 1, "encode_batch_size must be >= 1"),
-                  (self.checkpoint_every >= 0, "checkpoint_every must be >= 0"),
-                  (self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1"),
-                  (self.optim.lr > 0, "optim.lr must be positive"),
-                  (self.optim.grad_accum == 1, "optim.grad_accum is not supported in stage 2 (raise batch_size)")]
-        problems = [msg for ok, msg in checks if not ok]
-        if problems:
-            raise ConfigError("invalid stage-2 config: " + "; ".join(problems))
-        return self
-
-
-def load_stage2_config(source: str | Path | dict | Stage2Config | None = None,
-                       overrides: Sequence[str] = ()) -> Stage2Config:
-    """A validated :class:`Stage2Config` from a YAML path, a dict (or OmegaConf node) or a config, plus dotlist overrides."""
-    from omegaconf import DictConfig, OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
-
-    where = f"{source}: " if isinstance(source, (str, Path)) else ""
-    try:
-        if isinstance(source, (str, Path)):
-            if not Path(source).is_file():
-                raise ConfigError(f"{source}: config file not found")
-            layers = [OmegaConf.load(source)]
-        elif isinstance(source, Stage2Config):
-            layers = [OmegaConf.structured(source)]
-        elif isinstance(source, (dict, DictConfig)):
-            layers = [OmegaConf.create(source) if isinstance(source, dict) else source]
-        elif source is None:
-            layers = []
-        else:
-            raise ConfigError(f"a stage-2 config must be a path, dict or Stage2Config, got {type(source).__name__}")
-        for item in overrides:
-            if "=" not in item:
-                raise ConfigError(f"override {item!r} must look like key=value (e.g. optim.lr=1e-4)")
-        merged = OmegaConf.merge(OmegaConf.structured(Stage2Config), *layers, OmegaConf.from_dotlist(list(overrides)))
-        cfg = OmegaConf.to_object(merged)
-    except OmegaConfBaseException as exc:
-        key = getattr(exc, "full_key", None)
-        raise ConfigError(f"{where}{'key ' + repr(key) + ': ' if key else ''}{getattr(exc, 'msg', exc)}") from None
-    return cfg.validate()
 
 
 @dataclass

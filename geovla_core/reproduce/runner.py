@@ -27,7 +27,7 @@ from ..plugins import get_registry
 from ..seeding import derive_seed, isolated_rng
 from .store import RunStore
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "reproduce.yaml"
+DEFAULT_CONFIG = "reproduce"  # geovla_core/configs/reproduce.yaml (package data)
 TABLES = ("table1", "table2", "table3", "probe")
 SETS = {"same_map": "new scenes on the training maps", "held_out_maps": "maps held out of training"}
 CONDITIONS = ("baseline", "static", "dynamic")
@@ -36,22 +36,12 @@ PLANNER_LABELS = {"recogdrive": "ReCogDrive", "dynvla": "DynVLA"}
 
 
 def load_protocol(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Any:
-    """The protocol (OmegaConf): bundled defaults, an optional YAML, dotlist overrides; validated."""
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
+    """The protocol (a typed OmegaConf node of :class:`ReproduceConfig`): the bundled ``reproduce.yaml``, an
+    optional YAML, dotlist overrides (:func:`geovla_core.config.load_node`); validated."""
+    from ..config import load_node
+    from .config import ReproduceConfig
 
-    try:
-        layers = [OmegaConf.load(DEFAULT_CONFIG)]
-        if path is not None:
-            if not Path(path).is_file():
-                raise ConfigError(f"{path}: config file not found")
-            layers.append(OmegaConf.load(path))
-        bad = [o for o in overrides if "=" not in o]
-        if bad:
-            raise ConfigError(f"override {bad[0]!r} must look like key=value (e.g. seeds=[0,1,2])")
-        cfg = OmegaConf.merge(*layers, OmegaConf.from_dotlist(list(overrides)))
-    except OmegaConfBaseException as exc:
-        raise ConfigError(f"reproduce config: {exc}") from None
+    cfg = load_node(ReproduceConfig, DEFAULT_CONFIG, path, overrides=overrides)
     seeds = list(cfg.seeds)
     if not seeds or len(set(seeds)) != len(seeds) or not all(isinstance(s, int) for s in seeds):
         raise ConfigError(f"reproduce config: seeds must be a list of distinct integers, got {seeds}")

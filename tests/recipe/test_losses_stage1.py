@@ -136,7 +136,9 @@ def test_shipped_configs_load():
         assert cfg.lora.rank == 16 and cfg.optim.lr == lr
     # the quickstart's stage 1 is the measured pretrain_tiny run (examples/pretrain_tiny.py)
     tiny = load_config(str(configs / "pretrain_tiny.yaml"))
-    quick_yaml = OmegaConf.load(str(configs / "quickstart.yaml"))
+    from geovla_core.quickstart.config import load_quickstart_config
+
+    quick_yaml = load_quickstart_config()  # its schema + the bundled quickstart.yaml
     quick = load_config(OmegaConf.to_container(quick_yaml.pretrain))
     for part in ("lora", "heads", "loss", "optim", "data"):
         assert getattr(quick, part) == getattr(tiny, part), part
