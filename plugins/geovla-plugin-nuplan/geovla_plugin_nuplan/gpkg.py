@@ -181,9 +181,16 @@ def _read_layer(con: sqlite3.Connection, path: Path, name: str, geom: tuple[str,
         fids = np.arange(1, len(rows) + 1, dtype=np.int64)
     geometry = None
     if geom_col:
-        geometry = np.empty(len(rows), dtype=object)
+        wkb = np.empty(len(rows), dtype=object)
         for i, r in enumerate(rows):
-            geometry[i] = geometry_from_gpkg_blob(r[k], f"{where}, fid {int(fids[i])}")
+            blob = r[k]
+            wkb[i] = None if blob is None else _strip_header(bytes(blob), f"{where}, fid {int(fids[i])}")
+        try:
+            geometry = shapely.from_wkb(wkb)  # one vectorised parse; None stays None
+        except shapely.errors.GEOSException:  # find the bad row to name it
+            geometry = np.empty(len(rows), dtype=object)
+            for i, r in enumerate(rows):
+                geometry[i] = geometry_from_gpkg_blob(r[k], f"{where}, fid {int(fids[i])}")
         k += 1
     columns = {}
     for j, c in enumerate(others):

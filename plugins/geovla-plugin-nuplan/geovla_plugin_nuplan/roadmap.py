@@ -22,6 +22,7 @@ Mapping (nuplan-devkit's semantics):
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +31,7 @@ import shapely
 import shapely.ops
 
 from geovla_core.errors import MapError
-from geovla_core.maps import Area, Crosswalk, Intersection, Lane, LaneBoundary, LineType, RoadMap
+from geovla_core.maps import Area, MapWarning, Crosswalk, Intersection, Lane, LaneBoundary, LineType, RoadMap
 
 from .nuplan_map import NuPlanLayers, read_nuplan_layers
 
@@ -220,8 +221,10 @@ class _Builder:
                 incoming=tuple(tuple(sorted(v)) for _, v in sorted(arms.items())),
                 attributes={"intersection_type": None if type_col is None else _int(type_col[i])}))
         for iid, conns in members.items():
-            if iid not in known:
-                raise MapError(f"{self.path}, layer 'lane_connectors': intersection_fid {iid} names no 'intersections' row")
+            if iid not in known:  # nuplan-devkit never checks this link; keep the map, say so
+                warnings.warn(f"{self.path}, layer 'lane_connectors': intersection_fid {iid} (connectors "
+                              f"{', '.join(conns[:3])}{' ...' if len(conns) > 3 else ''}) names no 'intersections' row; "
+                              "those connectors belong to no intersection", MapWarning, stacklevel=3)
 
         crosswalks = [Crosswalk(str(int(f)), g) for f, g in zip(nl.layer("crosswalks").fids, nl.layer("crosswalks").geometry)]
         areas = []
