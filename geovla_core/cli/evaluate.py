@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     scenes = load_metric_cache(args.metric_cache, workers=args.workers) if args.metric_cache else load_scenes(args.scenes)
     if not scenes:
         raise ScoringError(f"{args.scenes}: no scenes")
-    if args.human and args.metric_cache:
+    if args.human and args.metric_cache and all(s.expert_trajectory is None for s in scenes):
         raise ScoringError(f"{args.metric_cache}: a metric cache holds no logged expert trajectory, so --human has "
                            f"nothing to score; give --predictions (e.g. a NAVSIM submission.pkl)")
     predictions = human_predictions(scenes) if args.human else load_any_predictions(args.predictions)

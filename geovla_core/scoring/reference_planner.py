@@ -17,7 +17,8 @@ initial lead and brakes; one leading-agent row is shared by the proposals of a p
 proposal does not set keep the previous proposal's values; the driving corridor is the path's vertices
 between the ego and the 5 s reach at the top speed (``PDMPath.substring``), buffered by the half width;
 the free-road lead sits at the path's end with the ego's half length as its rear.
-Not modelled: red traffic lights (NAVSIM v1.1's logs give none to the metric caching).
+Red lights (``red_lights``: polygons of on-route lane connectors whose light is red) stop the IDM like
+static objects but are no obstacles for the scorer, as in NAVSIM.
 """
 
 from __future__ import annotations
@@ -143,16 +144,22 @@ class PlanningInputs:
     initial_state: np.ndarray
     observation: Observation  # the forecast
     speed_limit_mps: float | None
+    red_lights: tuple = ()  # polygons of the on-route lane connectors whose light is red at t0
 
 
 def planning_inputs(prepared, config: ReferencePlannerConfig | None = None,
-                    detections: tuple[Track, ...] | None = None) -> PlanningInputs:
+                    detections: tuple[Track, ...] | None = None, red_lights: tuple = ()) -> PlanningInputs:
     """The forecast for a prepared scene (``PreparedScene``): its objects at t0 (the first state row of
-    ``detections``, by default of the scene's tracks), not its logged future."""
+    ``detections``, by default of the scene's tracks), not its logged future. ``red_lights``: polygons of
+    the on-route lane connectors whose traffic light is red at t0 (PDM-Closed stops before them; one the
+    ego already stands inside is ignored, as NAVSIM ignores it)."""
     config = config or ReferencePlannerConfig()
     init = prepared.initial_state
     forecast = forecast_tracks(prepared.scene.tracks if detections is None else detections, init, config)
-    return PlanningInputs(prepared.scene, init, Observation.from_tracks(forecast), prepared.scene.speed_limit_mps)
+    ego_poly = polygons(ego_coords(init[None, None, :3]))[0, 0]
+    lights = tuple(p for p in red_lights if not (shapely.intersects(p, ego_poly) and shapely.within(ego_poly, p)))
+    return PlanningInputs(prepared.scene, init, Observation.from_tracks(forecast), prepared.scene.speed_limit_mps,
+                          lights)
 
 
 class ProposalGenerator:
@@ -181,6 +188,7 @@ class ProposalGenerator:
             self.idm[rows, 0] = (progress0, inputs.initial_state[3])
             self.states[rows, 0, :3] = path.interpolate([progress0])[0]
         self._present = [np.flatnonzero(obs.frame_entries[:, t] >= 0) for t in range(obs.frame_entries.shape[1])]
+        self._red_polys = np.array(list(inputs.red_lights), dtype=object)
         for lat in range(len(self.paths)):
             for t in range(1, config.proposal_poses + 1):
                 self._step(lat, self._rows(lat), t)
@@ -223,9 +231,18 @@ class ProposalGenerator:
         obs = self.inputs.observation
         path = self.paths[lat]
         entries = obs.frame_entries[self._present[t], t]
+        corridor = self._corridor_of(lat, rows[0])
         if len(entries):
-            entries = entries[shapely.intersects(obs.entry_polygons[entries], self._corridor_of(lat, rows[0]))]
-        obj_progress = path.project(obs.entry_centroids[entries]) if len(entries) else np.empty(0)
+            entries = entries[shapely.intersects(obs.entry_polygons[entries], corridor)]
+        obj_polys, obj_xy = obs.entry_polygons[entries], obs.entry_centroids[entries]
+        tracks = obs.entry_track[entries]
+        lights = self._red_polys[shapely.intersects(self._red_polys, corridor)] if len(self._red_polys) else self._red_polys
+        if len(lights):  # red lights: after the objects, as in NAVSIM's occupancy map; no velocity
+            obj_polys = np.concatenate([obj_polys, lights])
+            obj_xy = np.concatenate([obj_xy, shapely.get_coordinates(shapely.centroid(lights))])
+            tracks = np.concatenate([tracks, np.full(len(lights), -1)])
+        entries = np.arange(len(obj_polys))  # candidates now index obj_polys / tracks
+        obj_progress = path.project(obj_xy) if len(entries) else np.empty(0)
         row_values = np.zeros(3)  # one row for all proposals of the path: unset fields carry over (quirk)
         ego_polys = None
         for i, r in enumerate(rows):
@@ -235,11 +252,13 @@ class ProposalGenerator:
                 cand = entries[ahead]
                 if ego_polys is None:  # the boxes of all rows at once (same polygons as one by one)
                     ego_polys = polygons(ego_coords(self.states[rows, t - 1, :3][None]))[0]
-                dist = shapely.distance(ego_polys[i], obs.entry_polygons[cand])
+                dist = shapely.distance(ego_polys[i], obj_polys[cand])
                 j = int(np.argmin(dist))
                 row_values[PROGRESS] = ego_progress + dist[j]
-                track = obs.entry_track[cand[j]]
-                if obs.is_agent[track]:
+                track = tracks[cand[j]]
+                if track < 0:
+                    pass  # a red light: the velocity field keeps the previous proposal's value (quirk)
+                elif obs.is_agent[track]:
                     rel = normalize_angle(obs.first_heading[track] - self.states[r, t - 1, HEADING])
                     row_values[VELOCITY] = obs.first_speed[track] * np.cos(rel)
                 else:
@@ -273,7 +292,7 @@ def planning_scene(prepared, inputs: PlanningInputs):
 
 
 def plan_reference(prepared, config: ReferencePlannerConfig | None = None,
-                   detections: tuple[Track, ...] | None = None) -> np.ndarray:
+                   detections: tuple[Track, ...] | None = None, red_lights: tuple = ()) -> np.ndarray:
     """PDM-Closed's trajectory for a prepared scene: ``(51, 3)`` rear-axle poses at t0 + k * 0.1 s.
 
     ``detections``: the objects PDM-Closed observes at t0, when they differ from the first frame of the
@@ -282,7 +301,7 @@ def plan_reference(prepared, config: ReferencePlannerConfig | None = None,
     from .simulation import simulate
 
     config = config or ReferencePlannerConfig()
-    inputs = planning_inputs(prepared, config, detections)
+    inputs = planning_inputs(prepared, config, detections, red_lights)
     gen = ProposalGenerator(inputs, config)
     states = simulate(gen.proposals, inputs.initial_state)
     best = int(np.argmax(aggregate(metrics_of_states(planning_scene(prepared, inputs), states)).score))

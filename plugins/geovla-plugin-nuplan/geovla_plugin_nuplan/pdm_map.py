@@ -43,6 +43,7 @@ class PDMClosedMap:
 
     route_roadblock_ids: list[str]
     route_lane_ids: list[str]
+    route_lanes: list[LaneEdge]
     drivable_tokens: list[str]
     drivable_layers: list[str]
     drivable_polygons: list
@@ -328,5 +329,5 @@ def pdm_closed_map(api: MapAPI, rear_axle_pose: np.ndarray, center_xy: np.ndarra
     blocks, lanes = route_dicts(api, corrected_route(api, pose, blocks), where)
     drivable = drivable_map(api, center_xy, radius)
     lane = starting_lane(pose, center_xy, drivable, lanes)
-    return PDMClosedMap(list(blocks), list(lanes), *drivable, starting_lane=lane,
+    return PDMClosedMap(list(blocks), list(lanes), list(lanes.values()), *drivable, starting_lane=lane,
                         centerline=centerline(blocks, lanes, lane))

@@ -7,6 +7,7 @@ What ``run_metric_caching`` (``MetricCacheProcessor.compute_metric_cache``) stor
 * the observation: the log's 2 Hz boxes of frames 0..10 after the current one, moved to the world frame
   with each frame's ego pose (``annotations_to_detection_tracks``), interpolated per track to 51 frames at
   10 Hz (``_interpolate_gt_observation``; a track seen once stays at its one box in every frame);
+* the red lights of the current frame on route lane connectors (``traffic_lights``), which PDM-Closed stops at;
 * PDM-Closed's map inputs (:mod:`.pdm_map`: corrected route, route lanes, drivable map, centreline, speed
   limit) and its trajectory (the core's :func:`geovla_core.scoring.reference_planner.plan_reference`);
 * for scoring NAVSIM's two reference agents: the logged expert's future (``Scene.get_future_trajectory``)
@@ -70,6 +71,7 @@ class _Frame:
     timestamp: int
     token: str
     roadblock_ids: list[str]
+    red_lights: list[str]  # lane connector ids whose traffic light is red
     objects: list[tuple[str, str, np.ndarray, float, float, float, np.ndarray]]  # token, type, (x,y,h), l, w, h, v
 
 
@@ -85,6 +87,8 @@ def _frame(d: dict[str, Any], where: str) -> _Frame:
         vel3, tracks = anns["gt_velocity_3d"], anns["track_tokens"]
         token, timestamp = str(d["token"]), int(d["timestamp"])
         roadblocks = [str(r) for r in d["roadblock_ids"]]
+        red = [str(int(c)) if isinstance(c, (int, np.integer)) else str(c)
+               for c, is_red in (d.get("traffic_lights") or []) if bool(is_red)]
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise DatasetError(f"{where}: malformed frame ({type(exc).__name__}: {exc})") from None
     if not (len(boxes) == len(names) == len(vel3) == len(tracks)):
@@ -102,7 +106,7 @@ def _frame(d: dict[str, Any], where: str) -> _Frame:
         if name in AGENT_TYPES:
             world_v = np.array([v[0] * cos - v[1] * sin, v[0] * sin + v[1] * cos], dtype=np.float64)
         objects.append((str(track), str(name), center, float(box[3]), float(box[4]), float(box[5]), world_v))
-    return _Frame(pose, velocity, acceleration, timestamp, token, roadblocks, objects)
+    return _Frame(pose, velocity, acceleration, timestamp, token, roadblocks, red, objects)
 
 
 def interpolate_observation(frames: list[_Frame]) -> tuple[Track, ...]:
@@ -162,6 +166,7 @@ class RawMetricCache:
     ego_center: np.ndarray  # (x, y, heading) of the box centre, as nuPlan's EgoState stores it
     ego_velocity: np.ndarray  # float32 (2,), what NAVSIM agents read
     detections: tuple[Track, ...]  # the current frame's objects, what PDM-Closed forecasts
+    red_light_ids: list[str]  # on-route lane connectors whose light is red in the current frame
     tracks: tuple[Track, ...]  # the 51-frame observation
     pdm_map: PDMClosedMap
     expert_poses: np.ndarray  # (8, 3) logged future in the ego rear-axle frame at 0.5 s
@@ -204,7 +209,9 @@ class RawMetricCache:
         scene = ScoringScene(token=self.token, polygons=self.map_polygons(), route_lane_ids=tuple(self.route_lane_ids),
                              centerline=self.centerline, ego=self.ego, tracks=self.tracks,
                              speed_limit_mps=self.pdm_map.speed_limit_mps)
-        self.trajectory = plan_reference(PreparedScene.build(scene), detections=self.detections)
+        lanes = dict(zip(self.pdm_map.route_lane_ids, self.pdm_map.route_lanes))
+        red = tuple(lanes[i].polygon for i in self.red_light_ids)
+        self.trajectory = plan_reference(PreparedScene.build(scene), detections=self.detections, red_lights=red)
         return self.trajectory
 
     def constant_velocity_poses(self, num_poses: int = 8, dt: float = GT_STEP_S) -> np.ndarray:
@@ -233,8 +240,9 @@ def build_metric_cache(frames: Sequence[dict[str, Any]], api: MapAPI, where: str
     observation = interpolate_observation(future[:int(TIME_HORIZON_S / GT_STEP_S) + 1])
     expert = _relative(pose, np.array([f.pose for f in future[1:num_trajectory_frames + 1]]))
     log_name = str(frames[NUM_HISTORY_FRAMES - 1].get("log_name", ""))
+    red = [i for i in current.red_lights if i in pdm.route_lane_ids]  # NAVSIM keeps the on-route ones
     return RawMetricCache(current.token, log_name, ego, np.array([*center, pose[2]]), current.velocity,
-                          _detections(current), observation, pdm, expert)
+                          _detections(current), red, observation, pdm, expert)
 
 
 def _relative(origin: np.ndarray, poses: np.ndarray) -> np.ndarray:

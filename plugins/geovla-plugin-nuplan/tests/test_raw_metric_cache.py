@@ -228,3 +228,21 @@ def test_raw_data_without_maps_is_a_clear_error(tmp_path, monkeypatch):
         reader.load(tmp_path)
     monkeypatch.setenv("NUPLAN_MAPS_ROOT", str(DATA / "navsim-raw" / "maps"))
     assert [s.token for s in reader.load(logs / src.name)] == ["f000000000000003"]
+
+
+def test_red_light_on_a_route_connector_stops_pdm_closed_before_it():
+    """NAVSIM's PDM-Closed adds red lights of on-route lane connectors to its forecast as obstacles for the
+    IDM (not for the scorer); a green light or a red one off the route changes nothing."""
+    api = map_api("navsim-raw-b")
+    frames = log_scenes(next((DATA / "navsim-raw-b" / "navsim_logs" / "synthetic").glob("*00032_00033.pkl")))[0]
+    free = build_metric_cache(frames, api).plan()  # S -> N straight through connector 2012 at 10 m/s
+    connector = api.connectors["2012"].polygon
+    assert free[-1, 1] > connector.bounds[3]  # it crosses the junction
+    red = build_metric_cache([dict(f, traffic_lights=[(2012, True)]) for f in frames], api)
+    assert red.red_light_ids == ["2012"]
+    stopped = red.plan()
+    gap = shapely.distance(connector, shapely.points(stopped[:, :2])).min()
+    assert stopped[-1, 1] < connector.bounds[1] and 5.0 < gap < 8.0  # rear axle 6.5 m short: bumper 2.5 m
+    for lights in ([(2012, False)], [(2001, True)]):
+        other = build_metric_cache([dict(f, traffic_lights=lights) for f in frames], api)
+        assert other.red_light_ids == [] and np.array_equal(other.plan(), free)
