@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+from concurrent.futures import ThreadPoolExecutor
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,13 +81,21 @@ def build_records(samples: Sequence[Sample], kind: str) -> list[QARecord]:
 
 
 def _write_image(scene: QAScene, target: Path) -> None:
-    img = scene.load_image()
-    if img is None:
-        raise DatasetError(f"scene {scene.token}: has no front image to pair with its Geo-QA samples")
     tmp = target.with_name(target.name + ".tmp")
     if isinstance(scene.image, (str, Path)) and Path(scene.image).suffix.lower() in (".jpg", ".jpeg"):
-        shutil.copyfile(scene.image, tmp)  # a recorded camera JPEG (NAVSIM's CAM_F0) stays byte for byte
+        # a recorded camera JPEG (NAVSIM's CAM_F0) stays byte for byte: hard-linked where the filesystem
+        # allows (no copy at all), else copied
+        src = Path(scene.image)
+        if not src.is_file():
+            raise DatasetError(f"scene {scene.token}: front image {src} is missing")
+        try:
+            os.link(src, tmp)
+        except OSError:
+            shutil.copyfile(src, tmp)
     else:
+        img = scene.load_image()
+        if img is None:
+            raise DatasetError(f"scene {scene.token}: has no front image to pair with its Geo-QA samples")
         Image.fromarray(img).save(tmp, format="JPEG", quality=JPEG_QUALITY)
     os.replace(tmp, target)
 
@@ -124,10 +133,11 @@ def _write(out: Path, samples, records, groups, progress, info: dict) -> dict[st
     image_dir.mkdir(parents=True, exist_ok=True)
     by_token = {s.scene.token: s.scene for s in samples}
     bar = progress(total=len(by_token), desc="images", unit="image") if progress is not None else None
-    for token, scene in by_token.items():
-        _write_image(scene, image_dir / f"{token}.jpg")
-        if bar is not None:
-            bar.update(1)
+    # PNG decoding and JPEG encoding release the GIL: a few threads use the cores (same bytes in any order)
+    with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:
+        for _ in pool.map(lambda ts: _write_image(ts[1], image_dir / f"{ts[0]}.jpg"), by_token.items()):
+            if bar is not None:
+                bar.update(1)
     if bar is not None:
         bar.close()
     write_records(out / RECORDS_FILE, records)

@@ -56,21 +56,11 @@ def scenes_from_dataset(path: str | Path, *, split: str | None = "train", limit:
     it: Iterable[int] = range(n) if progress is None else progress(range(n))
     out: list[QAScene] = []
     for i in it:
-        scene = ds.scene(i, load_image=False)
-        recorded = ds.image_path(i)  # a recorded JPEG (e.g. NAVSIM's CAM_F0) is copied into Geo-QA as is
+        scene, recorded, loader = ds.scene_and_image(i)
+        # a recorded JPEG (e.g. NAVSIM's CAM_F0) goes into Geo-QA as is; anything else is read when written
         jpeg = recorded is not None and recorded.suffix.lower() in (".jpg", ".jpeg")
-        out.append(qa_scene_from_scene(scene, recorded if jpeg else _image_loader(ds, i)))
+        out.append(qa_scene_from_scene(scene, recorded if jpeg else loader))
     return out
-
-
-def _image_loader(ds: Any, index: int) -> Callable[[], np.ndarray]:
-    def load() -> np.ndarray:
-        image = ds.scene(index, load_image=True).image
-        if image is None:
-            raise DatasetError(f"{ds.root}: scene {index} has no front image")
-        return image
-
-    return load
 
 
 def iter_scenes(scenes: Iterable[Any]) -> Iterator[QAScene]:

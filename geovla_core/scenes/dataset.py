@@ -18,7 +18,7 @@ import json
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 from PIL import Image
@@ -264,6 +264,24 @@ class SceneDataset:
             return None
         path = (self.root / rel).resolve()
         return path if path.is_relative_to(self.root.resolve()) else None
+
+    def scene_and_image(self, i: int) -> tuple[Scene, Path | None, Callable[[], np.ndarray]]:
+        """Scene ``i`` without its image, its image file (as :meth:`image_path`) and a loader of the image,
+        from one read of the record (reading the record again per image costs more than the image)."""
+        rec, where = self._record(i)
+        scene = record_to_scene(rec, where, self.root, False)
+        rel = rec.get("image")
+        path = None
+        if isinstance(rel, str) and rel and not Path(rel).is_absolute():
+            path = (self.root / rel).resolve()
+            path = path if path.is_relative_to(self.root.resolve()) else None
+
+        def load() -> np.ndarray:
+            if not isinstance(rel, str) or not rel:
+                raise DatasetError(f"{where}: scene {i} has no front image")
+            return _read_image(self.root, rel, rec.get("image_shape"), where)
+
+        return scene, path, load
 
     def scene(self, i: int, *, load_image: bool | None = None) -> Scene:
         rec, where = self._record(i)
