@@ -22,13 +22,13 @@ Mapping (nuplan-devkit's semantics):
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import shapely
-import shapely.ops
 
 from geovla_core.errors import MapError
 from geovla_core.maps import Area, MapWarning, Crosswalk, Intersection, Lane, LaneBoundary, LineType, RoadMap
@@ -80,8 +80,9 @@ def _line_xy(geom, where: str) -> np.ndarray:
 def _along(points: np.ndarray, centerline: np.ndarray) -> np.ndarray:
     """``points`` oriented in the direction of ``centerline`` (nuPlan boundaries may be shared and
     stored either way)."""
-    keep = np.linalg.norm(points[0] - centerline[0]) + np.linalg.norm(points[-1] - centerline[-1])
-    flip = np.linalg.norm(points[-1] - centerline[0]) + np.linalg.norm(points[0] - centerline[-1])
+    (a0, a1), (b0, b1), (c0, c1), (d0, d1) = points[0], points[-1], centerline[0], centerline[-1]
+    keep = math.hypot(a0 - c0, a1 - c1) + math.hypot(b0 - d0, b1 - d1)
+    flip = math.hypot(b0 - c0, b1 - c1) + math.hypot(a0 - d0, a1 - d1)
     return points[::-1].copy() if flip < keep else points
 
 
@@ -266,30 +267,29 @@ class _Builder:
 
 def _opposite_neighbours(lanes: dict[str, Lane], polygons: dict[str, Any]) -> None:
     """Left neighbours driven the other way: the lane (of another lane group) whose polygon holds the
-    point half a lane width beyond the middle of a lane's left boundary and whose baseline runs
-    against it there. nuPlan stores no such link; geovla's lane counts and road edges need it."""
+    point beyond the middle of a lane's left boundary (as far beyond it as the centreline is inside) and
+    whose baseline runs against it there. nuPlan stores no such link; geovla's lane counts and road
+    edges need it."""
     ids = [i for i, lane in lanes.items() if polygons.get(i) is not None and lane.drivable]
-    if len(ids) < 2:
+    todo = [i for i in ids if lanes[i].left_neighbor is None]
+    if len(ids) < 2 or not todo:
         return
     tree = shapely.STRtree([polygons[i] for i in ids])
-    for lid in ids:
-        lane = lanes[lid]
-        if lane.left_neighbor is not None:
+    mid = np.array([lanes[i].point_at(lanes[i].length / 2) for i in todo]).reshape(-1, 2)
+    heading = np.array([lanes[i].heading_at(lanes[i].length / 2) for i in todo], dtype=np.float64)
+    left = np.array([lanes[i].left.linestring for i in todo], dtype=object)
+    pts = shapely.points(mid)
+    edge = shapely.get_coordinates(shapely.line_interpolate_point(left, shapely.line_locate_point(left, pts)))
+    half = np.maximum(np.hypot(*(edge - mid).T), 0.5)
+    normal = np.column_stack([-np.sin(heading), np.cos(heading)])
+    probes = edge + normal * half[:, None]
+    q, hit = tree.query(shapely.points(probes), predicate="intersects")
+    for k, j in sorted(zip(q.tolist(), hit.tolist())):
+        lane, other = lanes[todo[k]], lanes[ids[j]]
+        if lane.left_neighbor is not None or other.id == lane.id or other.road_id == lane.road_id:
             continue
-        s = lane.length / 2
-        p, h = lane.point_at(s), lane.heading_at(s)
-        normal = np.array([-np.sin(h), np.cos(h)])
-        edge = lane.left.points[np.argmin(np.linalg.norm(lane.left.points - p, axis=1))] if len(lane.left.points) < 3 \
-            else np.asarray(shapely.ops.nearest_points(lane.left.linestring, shapely.Point(p))[0].coords[0])
-        probe = edge + normal * max(lane.width / 2, 0.5)
-        for k in tree.query(shapely.Point(probe), predicate="intersects"):
-            other = lanes[ids[k]]
-            if other.id == lid or other.road_id == lane.road_id:
-                continue
-            oh = other.heading_at(other.project(probe))
-            if np.cos(oh - h) < -0.5:
-                lane.left_neighbor, lane.left_same_direction = other.id, False
-                break
+        if np.cos(other.heading_at(other.project(probes[k])) - heading[k]) < -0.5:
+            lane.left_neighbor, lane.left_same_direction = other.id, False
 
 
 def build_road_map(layers: NuPlanLayers) -> RoadMap:

@@ -210,3 +210,17 @@ def test_agents_and_route_are_navsims_observation(name) -> None:
                 assert np.allclose(np.cos(sc.agents.poses[ok, i, 2] - track.states[ok, 2]), 1.0)
                 checked += 1
     assert checked == {"navsim-raw": 4, "navsim-raw-b": 23}[name]  # tracks over all scenes
+
+
+def test_holdout_split_and_cli_limit(navsim_root, tmp_path) -> None:
+    """--holdout names NAVSIM splits whose scenes are held out; Geo-QA (train scenes only) then has none."""
+    from geovla_core.cli.main import main
+
+    out = tmp_path / "held"
+    assert main(["scenes", "build", "--source", "navsim", "--data", str(navsim_root), "--split", "mini",
+                 "--holdout", "mini", "--n", "3", "--out", str(out)]) == 0
+    import json
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["num_scenes"] == 3 and manifest["counts"]["split"] == {"holdout": 3}
+    assert main(["qa", "build", "--scenes", str(out), "--out", str(tmp_path / "qa"), "--n", "5"]) != 0

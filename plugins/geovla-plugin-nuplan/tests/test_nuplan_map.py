@@ -183,3 +183,31 @@ def test_reference_maps(name, lanes, connectors) -> None:
         assert rmap.lanes["2003"].predecessors == ["11"] and rmap.lanes["2003"].successors == ["51"]
         assert len(rmap.intersections["6000"].incoming) == 4
         assert sorted(rmap.metadata["roadblock_connectors"]) == [str(i) for i in range(1001, 1013)]
+
+
+def test_corrupt_geometry_and_dangling_intersection(tmp_path, gpkg) -> None:
+    import shutil
+    import sqlite3
+
+    from geovla_core.maps import MapWarning
+
+    bad = tmp_path / "wkb" / "map.gpkg"
+    bad.parent.mkdir()
+    shutil.copy(gpkg, bad)
+    with sqlite3.connect(bad) as con:  # GDAL's R-tree triggers call SpatiaLite functions plain sqlite3 lacks
+        for (name,) in con.execute("select name from sqlite_master where type = 'trigger'").fetchall():
+            con.execute(f'drop trigger "{name}"')
+        con.execute("update lanes_polygons set geom = ? where fid = 12", (b"GP\x00\x01\xe6\x7f\x00\x00" + b"\x01\x03junk",))
+    with pytest.raises(MapError, match=r"layer 'lanes_polygons', fid 12: invalid WKB geometry"):
+        load_map(bad)
+    with sqlite3.connect(bad) as con:
+        con.execute("update lanes_polygons set geom = ? where fid = 12", (b"not a gpkg blob",))
+    with pytest.raises(MapError, match=r"fid 12: geometry is not a GeoPackage binary blob"):
+        load_map(bad)
+    # a connector naming an intersection the map lacks: kept, outside any intersection, with a warning
+    layers = writer.map_layers()
+    layers["intersections"] = [dict(layers["intersections"][0], fid=9001)]
+    path = writer.write_gpkg(tmp_path / "dangling" / "map.gpkg", layers=layers)
+    with pytest.warns(MapWarning, match="intersection_fid 9000 .* names no 'intersections' row"):
+        rmap = load_map(path)
+    assert not rmap.lanes["2001"].in_intersection and rmap.intersections["9001"].lane_ids == ()
