@@ -11,6 +11,7 @@ which is printed too):
   scene at a time, in process), the batched scorer with 1 worker, and with 2 worker processes (first
   call of a fresh scorer, pool start included; second call on the same scorer, workers and their memo
   warm), with the ratio to the baseline and to NAVSIM's recorded 0.05 s per scene on one core (20/s);
+* scenes per CPU-second of the process for the in-process rows (load-independent, unlike wall time);
 * the scorer's peak RSS for 10,000 given-reference scenes, in a fresh process (``--rss-scenes``).
 """
 
@@ -63,15 +64,17 @@ def fixture_matches() -> tuple[int, int]:
     return ok, len(recs)
 
 
-def timed(scorer, scenes, preds) -> float:
-    t = time.perf_counter()
+def timed(scorer, scenes, preds) -> tuple[float, float | None]:
+    """``(scenes per wall second, scenes per CPU second of this process)``; the CPU rate is given only
+    when all the work ran in this process (it does not move with the machine's load as wall time does)."""
+    t, c = time.perf_counter(), time.process_time()
     result = scorer.score(scenes, preds)
-    dt = time.perf_counter() - t
+    dt, dc = time.perf_counter() - t, time.process_time() - c
     assert result.summary()["n_invalid"] == 0
-    return len(scenes) / dt
+    return len(scenes) / dt, (len(scenes) / dc if scorer.workers == 1 else None)
 
 
-def rates(n: int, cold: bool, workers: int) -> list[tuple[str, float]]:
+def rates(n: int, cold: bool, workers: int) -> list[tuple[str, tuple[float, float | None]]]:
     from geovla_core.scoring import PDMScorer
 
     scenes, preds = load(n, cold)
@@ -111,15 +114,16 @@ def main() -> None:
     ok, total = fixture_matches()
     print(f"NAVSIM fixtures: {ok}/{total} scenes with all 7 metrics identical to NAVSIM v1.1's scorer")
     navsim = 1.0 / NAVSIM_S_PER_SCENE
-    print(f"\n{'path / configuration':<62}{'scenes/s':>10}{'x baseline':>12}{'x NAVSIM':>10}")
-    print(f"{'NAVSIM v1.1 pdm_score (recorded 0.05 s/scene, 1 core)':<62}{navsim:10.1f}{'':>12}{1.0:10.1f}")
+    print(f"\n{'path / configuration':<62}{'scenes/s':>10}{'x baseline':>12}{'x NAVSIM':>10}{'scenes/CPU-s':>14}")
+    print(f"{'NAVSIM v1.1 pdm_score (recorded 0.05 s/scene, 1 core)':<62}{navsim:10.1f}{'':>12}{1.0:10.1f}{navsim:14.1f}")
     paths = [("given reference", args.scenes, False)] + ([("cold (PDM-Closed)", args.cold, True)] if args.cold else [])
     for label, n, cold in paths:
         rows = rates(n, cold, args.workers)
-        base = rows[0][1]
+        base = rows[0][1][0]
         print(f"-- {label}, {n} scenes")
-        for name, r in rows:
-            print(f"{'  ' + name:<62}{r:10.1f}{r / base:12.2f}{r / navsim:10.1f}")
+        for name, (r, cpu) in rows:
+            per_cpu = f"{cpu:14.1f}" if cpu else f"{'-':>14}"
+            print(f"{'  ' + name:<62}{r:10.1f}{r / base:12.2f}{r / navsim:10.1f}{per_cpu}")
     if args.rss_scenes:
         out = subprocess.run([sys.executable, __file__, "--rss-child", str(args.rss_scenes)], capture_output=True,
                              text=True, check=True).stdout
