@@ -19,6 +19,9 @@ Nothing here is used at run time; ``import geovla_core`` does not import it (it 
           with torch_threads(1):
               yield
 
+- :class:`PlannerTests`: the shared test suite of a planner plugin, run with one line
+  (``class TestMine(PlannerTests, plugin="pkg.plugin", planner="mine"): pass``; see CONTRIBUTING.md).
+
 Ready-made pytest fixtures over these (``dataset``, ``backbone``, ``backbone_family``, one torch thread)
 are in :mod:`geovla_core.testing_fixtures`.
 """
@@ -46,7 +49,7 @@ from .plugins import register_plugin, unregister_plugin
 from .types import Command, EgoState, PlanningInput, Trajectory
 
 __all__ = [
-    "TINY_FAMILY", "TinyBackbone", "planning_dataset", "planning_sample", "registered_backbone_family",
+    "PlannerTests", "TINY_FAMILY", "TinyBackbone", "planning_dataset", "planning_sample", "registered_backbone_family",
     "torch_threads",
 ]
 
@@ -177,3 +180,12 @@ def torch_threads(n: int = 1) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
+
+
+def __getattr__(name: str) -> Any:
+    # the shared planner test suite needs pytest: imported when asked for
+    if name == "PlannerTests":
+        from .testing_planners import PlannerTests
+
+        return PlannerTests
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

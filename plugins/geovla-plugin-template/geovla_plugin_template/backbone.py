@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 import zlib
-from typing import Sequence
+from typing import Any, Sequence
 
 import torch
 from torch import nn
@@ -85,3 +85,8 @@ class TinyConvBackbone(nn.Module):
 
     def lora_targets(self) -> LoraTargets:
         return LoraTargets(vision=["vision_proj"], llm=["text_proj"])
+
+
+def build_backbone(config: dict[str, Any] | None = None) -> TinyConvBackbone:
+    """The registered ``template-conv`` factory: ``hidden_size`` (64), ``vocab_size``, ``max_words``."""
+    return TinyConvBackbone(**dict(config or {}))
