@@ -19,7 +19,7 @@ FOUNDATION = {"errors", "types", "version", "hookspecs", "plugins", "_builtin_pl
 #: the data flow, lowest first: a module imports the foundation and its own or lower layers only
 LAYERS = [{"maps"}, {"scenes"}, {"qa"}, {"recipe"}, {"pretrained", "saving", "backbones", "variants"}, {"scoring"}]
 #: where the layers meet (each step through its public function and the registries), and the API facade
-TOP = {"cli", "quickstart", "reproduce", "__init__", "__main__", "testing", "testing_fixtures", "testing_planners"}
+TOP = {"cli", "quickstart", "reproduce", "__init__", "__main__", "testing", "testing_fixtures"}
 
 
 def _imports(path: Path, package: str) -> list[tuple[int, str]]:

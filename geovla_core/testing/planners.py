@@ -24,11 +24,11 @@ import numpy as np
 import pytest
 import torch
 
-from .errors import ConfigError
-from .planner import check_planner
-from .plugins import GeovlaPluginManager, get_registry
-from .testing import TINY_FAMILY, TinyBackbone, planning_dataset, registered_backbone_family, torch_threads
-from .types import Trajectory
+from ..errors import ConfigError
+from ..planner import check_planner
+from ..plugins import GeovlaPluginManager, get_registry
+from .helpers import TINY_FAMILY, TinyBackbone, planning_dataset, registered_backbone_family, torch_threads
+from ..types import Trajectory
 
 __all__ = ["PlannerTests"]
 
@@ -110,7 +110,7 @@ class PlannerTests:
         np.testing.assert_allclose(again.plan(samples[1][0]).poses, planner.plan(samples[1][0]).poses, atol=1e-6)
 
     def test_stage2_trains_only_the_decoder(self, factory, tiny_backbone, samples, tmp_path):
-        from .recipe.stage2 import finetune
+        from ..recipe.stage2 import finetune
 
         planner = self.build(factory, tiny_backbone)
         frozen = {k: v.clone() for k, v in tiny_backbone.state_dict().items()}
@@ -126,7 +126,7 @@ class PlannerTests:
 
     def test_geovla_apply_runs_both_stages(self, factory, tiny_backbone, samples, tmp_path):
         import geovla_core
-        from .recipe.synthetic import make_synthetic_geoqa
+        from ..recipe.synthetic import make_synthetic_geoqa
 
         planner = self.build(factory, tiny_backbone)
         config = {"pretrain": {"max_steps": 2, "device": "cpu", "progress": False, "tensorboard": False,

@@ -1,30 +1,4 @@
-"""Helpers for tests of geovla and of plugins written for it (planners, backbones, decoders).
-
-Nothing here is used at run time; ``import geovla_core`` does not import it (it needs torch)::
-
-    from geovla_core.testing import TinyBackbone, planning_dataset, registered_backbone_family, torch_threads
-
-- :class:`TinyBackbone`: a pure-torch backbone satisfying the :class:`~geovla_core.Backbone` protocol
-  (``encode``, ``pool_vision``, ``pool_text``, ``qa_loss``, ``lora_targets``) that saves and loads itself
-  in the backbone directory format :mod:`geovla_core.backbones` reads (``geovla_backbone.json`` + safetensors).
-- :func:`planning_dataset`: synthetic ``(PlanningInput, Trajectory)`` pairs whose trajectory a decoder
-  can learn from the command and the ego speed (and whose image is tinted by the command).
-- :func:`registered_backbone_family`: registers ``TinyBackbone`` under a family name on the process-wide
-  plugin manager for the duration of a ``with`` block (so ``{"backbone": family}`` configs resolve).
-- :func:`torch_threads`: run a block on ``n`` torch threads; tiny models on a small shared machine are
-  several times faster on one thread (no contention). In a conftest::
-
-      @pytest.fixture(autouse=True)
-      def _one_thread():
-          with torch_threads(1):
-              yield
-
-- :class:`PlannerTests`: the shared test suite of a planner plugin, run with one line
-  (``class TestMine(PlannerTests, plugin="pkg.plugin", planner="mine"): pass``; see CONTRIBUTING.md).
-
-Ready-made pytest fixtures over these (``dataset``, ``backbone``, ``backbone_family``, one torch thread)
-are in :mod:`geovla_core.testing_fixtures`.
-"""
+"""The helpers of :mod:`geovla_core.testing` (see there)."""
 
 from __future__ import annotations
 
@@ -42,14 +16,14 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from .hookspecs import hookimpl
-from .backbones import BACKBONE_FILE
-from .planner import BackboneOutput, LoraTargets
-from .plugins import register_plugin, unregister_plugin
-from .types import Command, EgoState, PlanningInput, Trajectory
+from ..hookspecs import hookimpl
+from ..backbones import BACKBONE_FILE
+from ..planner import BackboneOutput, LoraTargets
+from ..plugins import register_plugin, unregister_plugin
+from ..types import Command, EgoState, PlanningInput, Trajectory
 
 __all__ = [
-    "PlannerTests", "TINY_FAMILY", "TinyBackbone", "planning_dataset", "planning_sample", "registered_backbone_family",
+    "TINY_FAMILY", "TinyBackbone", "planning_dataset", "planning_sample", "registered_backbone_family",
     "torch_threads",
 ]
 
@@ -181,11 +155,3 @@ def torch_threads(n: int = 1) -> Iterator[None]:
     finally:
         torch.set_num_threads(before)
 
-
-def __getattr__(name: str) -> Any:
-    # the shared planner test suite needs pytest: imported when asked for
-    if name == "PlannerTests":
-        from .testing_planners import PlannerTests
-
-        return PlannerTests
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
