@@ -62,6 +62,9 @@ def build_table(table: str, groups: Sequence[tuple[str, list[tuple[str, str]]]],
                 runs = results[(planner, condition, variant)]
                 is_base = (condition, variant) == ("baseline", "none")
                 stats = row_stats(runs, None if is_base else base, set_name, draws)
+                if table == "table3" and condition == "static":  # the paper's comparison: static vs dynamic QA
+                    versus = row_stats(runs, results[(planner, "dynamic", "none")], set_name, draws)
+                    stats["pdms_minus_dynamic"] = versus["pdms_minus_baseline"]
                 label = ROW_LABELS[table][(condition, variant)].format(planner=_label(planner))
                 rows.append({"planner": _label(planner), "row": label, "condition": condition, "variant": variant, **stats})
         out["sets"][set_name] = rows
@@ -86,14 +89,20 @@ def markdown_table(table: str, data: Mapping[str, Any], set_titles: Mapping[str,
         seeds = rows[0]["seeds"] if rows else 0
         lines += [f"**{set_titles[set_name]}** (mean of {seeds} seeds; NAVSIM v1.1 PDM score, percent)", ""]
         head = ["Planner", "Row", *(n for n, _ in METRICS), "L2 (m)", "PDMS - baseline [95% CI]"]
+        versus = table == "table3"
         if overhead:
             head.insert(2, "Inference time vs baseline")
+        if versus:
+            head.append("Static - Dynamic [95% CI]")
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in rows:
             delta = r.get("pdms_minus_baseline")
             d = "" if delta is None else f"{100 * delta['mean']:+.1f} [{100 * delta['ci95'][0]:+.1f}, {100 * delta['ci95'][1]:+.1f}]"
             cells = [r["planner"], r["row"], *(_f(r[k], digits=1 if k == "score" else 2) for _, k in METRICS),
                      _f(r["l2"], 1.0), d]
+            if versus:
+                v = r.get("pdms_minus_dynamic")
+                cells.append("" if v is None else f"{100 * v['mean']:+.1f} [{100 * v['ci95'][0]:+.1f}, {100 * v['ci95'][1]:+.1f}]")
             if overhead:
                 ratio = r.get("inference_ratio")
                 cells.insert(2, "1.00x" if delta is None else ("n/a" if ratio is None else f"{ratio:.2f}x"))

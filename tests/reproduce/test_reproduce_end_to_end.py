@@ -40,6 +40,10 @@ def test_every_table_on_both_sets_with_paired_intervals(reproduced):
             for r in rows[1:]:
                 d = r["pdms_minus_baseline"]
                 assert d["ci95"][0] <= d["mean"] <= d["ci95"][1] and d["seeds"] == 2 and d["scenes"] == 6
+    for rows in res["tables"]["table3"]["sets"].values():
+        d = rows[2]["pdms_minus_dynamic"]  # Static minus Dynamic, paired over scenes and seeds
+        assert rows[2]["row"] == "Static" and d["ci95"][0] <= d["mean"] <= d["ci95"][1]
+    assert "Static - Dynamic [95% CI]" in (reproduced / "tables.md").read_text()
     t2 = res["tables"]["table2"]["sets"]["held_out_maps"]
     assert [r["row"] for r in t2] == ["Baseline", "HD map encoder", "Lane detection", "Geo-QA (Geo-VLA)"]
     assert all(r["inference_ratio"] > 0 for r in t2[1:])

@@ -251,6 +251,8 @@ class HFBackbone(nn.Module):
         new: list[list[int]] = [[] for _ in questions]
         done = torch.zeros(len(questions), dtype=torch.bool)
         rows = torch.arange(len(questions), device=input_ids.device)
+        banned = sorted({self.image_token_id, int(self.tokenizer.pad_token_id)}
+                        | {int(i) for i in self.tokenizer.all_special_ids} - stop_ids)
         for _ in range(int(max_new_tokens)):
             width = int(lengths.max()) + 1
             if input_ids.shape[1] < width:  # room for one more token per row (right padding)
@@ -259,6 +261,7 @@ class HFBackbone(nn.Module):
                 input_ids, mask = torch.cat([input_ids, pad], 1), torch.cat([mask, torch.zeros_like(pad)], 1)
             hidden = self._run(images, input_ids, mask, all_layers=False).last_hidden_state
             logits = self.model.get_output_embeddings()(hidden[rows, lengths - 1])
+            logits[:, banned] = float("-inf")  # an image or pad token in the answer would break the next forward
             token = logits.argmax(-1)
             for i in range(len(questions)):
                 if not done[i]:

@@ -20,3 +20,13 @@ def test_generate_answers_is_greedy_and_bounded():
     assert all(len(y) >= len(x) for x, y in zip(a, longer))
     # a batch answers each question as it would alone (right padding does not leak across rows)
     assert bb.generate_answers(images[1:2], questions[1:2], max_new_tokens=5) == a[1:2]
+
+
+def test_generation_never_emits_an_image_token():
+    bb = build_tiny_backbone("llava", corpus=["a b c"], seed=1, image_size=32, patch_size=8, vision_hidden=32,
+                             llm_hidden=32, layers=1, vocab_size=300)
+    with torch.no_grad():  # make the image token the most likely next token everywhere
+        bb.model.get_output_embeddings().bias = None
+        bb.model.get_output_embeddings().weight[bb.image_token_id] = 100.0
+    out = bb.generate_answers(torch.rand(2, 3, 32, 32), ["q one", "q two"], max_new_tokens=4)
+    assert len(out) == 2  # before the fix: "Image features and image tokens do not match"
