@@ -80,8 +80,6 @@ def read_input(path: str):
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     planner = load_planner(args.planner)
     if args.input:
         inputs = [read_input(args.input)]
@@ -110,7 +108,9 @@ def run(args: argparse.Namespace) -> int:
     results = [{"token": t, "trajectory": tr.to_dict()} for t, tr in trajectories]
     text = json.dumps(results[0] if len(results) == 1 else results, indent=2)
     if args.output:
-        Path(args.output).write_text(text + "\n")
+        from ..atomic import atomic_write_text, check_output_file
+
+        atomic_write_text(check_output_file(args.output, what="output file"), text + "\n")
     else:
         print(text)
     return 0

@@ -131,11 +131,13 @@ def load_predictions(path: str | Path) -> dict[str, dict]:
 
 
 def dump_predictions(predictions: Mapping[str, Trajectory], path: str | Path) -> None:
-    """Write ``{token: Trajectory}`` as a predictions file (.json or .jsonl by suffix)."""
+    """Write ``{token: Trajectory}`` as a predictions file (.json or .jsonl by suffix), atomically."""
+    from ..atomic import atomic_write_text
+
     path = Path(path)
     rows = {t: {"poses": np.asarray(tr.poses).tolist(), "interval_length": tr.interval_s}
             for t, tr in predictions.items()}
     if path.suffix == ".jsonl":
-        path.write_text("".join(json.dumps({"token": t, **r}) + "\n" for t, r in rows.items()), encoding="utf-8")
+        atomic_write_text(path, "".join(json.dumps({"token": t, **r}) + "\n" for t, r in rows.items()))
     else:
-        path.write_text(json.dumps({"format": PREDICTIONS_FORMAT, "predictions": rows}), encoding="utf-8")
+        atomic_write_text(path, json.dumps({"format": PREDICTIONS_FORMAT, "predictions": rows}))
