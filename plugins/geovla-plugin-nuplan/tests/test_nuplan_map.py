@@ -211,3 +211,29 @@ def test_corrupt_geometry_and_dangling_intersection(tmp_path, gpkg) -> None:
     with pytest.warns(MapWarning, match="intersection_fid 9000 .* names no 'intersections' row"):
         rmap = load_map(path)
     assert not rmap.lanes["2001"].in_intersection and rmap.intersections["9001"].lane_ids == ()
+
+
+def test_remaining_map_queries_view_and_camera(rmap) -> None:
+    """The rest of geovla's map API on the nuPlan map: junction helpers, routing, lateral chains, the
+    ego-frame crop and the synthetic front camera."""
+    from geovla_core.maps import (count_arms, curvature_profile, junction_kind, junction_of, lateral_chain,
+                                  merges_and_splits_ahead, path_ahead, route_from, straightest_successor, turn_of)
+    from geovla_core.scenes.render import render_front
+
+    assert junction_of(rmap, "2003") == "9000" and count_arms(rmap, "9000") == 3
+    assert junction_kind(3) == "three-way"
+    assert turn_of(rmap, "2003") == "right" and turn_of(rmap, "2001") == "straight"
+    assert straightest_successor(rmap, "12") == "2002"
+    assert merges_and_splits_ahead(rmap, "12", 50.0) == []  # 12 -> 2002 | 2003 fans out into the junction
+    (split,) = merges_and_splits_ahead(rmap, "12", 50.0, include_junctions=True)
+    assert (split.kind, split.distance, split.lane_id) == ("split", pytest.approx(50.0), "12")
+    assert lateral_chain(rmap, "12", "left", same_direction_only=False) == [("11", "left"), ("21", "right")]
+    path = path_ahead(rmap, "12", 50.0, 80.0, prefer=["2003"])
+    assert list(path.lane_ids) == ["12", "2003", "71"]
+    assert list(route_from(rmap, "11", 150.0).lane_ids) == ["11", "2001", "31"]
+    assert np.allclose(curvature_profile(rmap.lanes["11"].centerline)[1], 0.0)
+    local = rmap.view((OX + 95.0, OY - 5.25, 0.0), 15.0)  # lane 71 starts 22.5 m away
+    assert {"12", "2002", "2003"} <= set(local.lanes) and "71" not in local.lanes
+    np.testing.assert_allclose(local.lanes["12"].centerline[-1], [5.0, 0.0], atol=1e-6)  # ego frame
+    img = render_front(rmap, np.array([OX + 30.0, OY - 1.75, 0.0]))
+    assert img.shape == (64, 128, 3) and img.std() > 5  # road, markings and sky drawn
