@@ -20,7 +20,8 @@ class DynVLAConfig(DecoderConfig):
     name = "dynvla"
     # DynVLA's token interface at its published scale (see original())
     presets = {"original": dict(d_model=4096, num_layers=32, num_heads=32, ffn_dim=14336, ffn_type="swiglu",
-                                vocab_size=2048, normalization="quantile", bpe=True, cv_prefix=False)}
+                                vocab_size=2048, normalization="quantile", bpe=True, cv_prefix=False,
+                                dynamics_transitions=2)}
 
     num_poses: int = 8
     interval_s: float = 0.5

@@ -94,6 +94,7 @@ def test_eoa_ends_decoding_and_trailing_coefficients_are_zero(backbone, dataset)
 def test_original_preset_flags_and_swiglu(backbone, dataset):
     cfg = DynVLAConfig.original()
     assert not cfg.cv_prefix and cfg.ffn_type == "swiglu" and cfg.normalization == "quantile" and cfg.bpe
+    assert cfg.dynamics_transitions == 2
     planner = build_planner({"backbone": backbone, **TINY, "ffn_type": "swiglu", "cv_prefix": False})
     dec = planner.decoder
     ffn = dec.layers[0].ffn
