@@ -201,8 +201,8 @@ class DynVLADecoder(nn.Module):
             with torch.enable_grad():
                 fit_dynamics_tokenizer(tok, frames_t.to(self.lm_bias.device), actions_t.to(self.lm_bias.device),
                                        steps=self.config.dynamics_fit_steps, seed=self.config.seed)
-            tok.requires_grad_(False)
             self.config.dynamics_fitted = True
+        tok.requires_grad_(False).eval()  # fixed from here on (stage 2 set every decoder parameter trainable)
         return {"dynamics": self.dynamics_ids(tok.encode(frames_t.to(self.lm_bias.device)))}
 
     def dynamics_ids(self, codes: torch.Tensor) -> torch.Tensor:
