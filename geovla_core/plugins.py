@@ -7,7 +7,7 @@ hook implementation matching no spec, or raises while registering is recorded as
 Environment switches:
     ``GEOVLA_STRICT_PLUGINS=1``          any plugin failure raises :class:`PluginError`.
     ``GEOVLA_PLUGINS=a,b``               load only these entry points (built-ins always load).
-    ``GEOVLA_DISABLE_PLUGIN_AUTOLOAD=1`` load no entry points at all.
+    ``GEOVLA_DISABLE_PLUGIN_AUTOLOAD=1`` the process-wide manager loads no entry points (built-ins only).
 """
 
 from __future__ import annotations
@@ -149,8 +149,8 @@ class GeovlaPluginManager:
             self._add(module, module_path, "geovla-core", __version__, "builtin", check_api=False)
 
     def load_entrypoints(self) -> None:
-        if _env_flag("GEOVLA_DISABLE_PLUGIN_AUTOLOAD"):
-            return
+        """Load the ``geovla`` entry points (``GEOVLA_PLUGINS`` selects); called by :func:`get_plugin_manager`
+        unless ``GEOVLA_DISABLE_PLUGIN_AUTOLOAD`` is set."""
         wanted = {n.strip() for n in os.environ.get("GEOVLA_PLUGINS", "").split(",") if n.strip()} or None
         seen: dict[str, str] = {}
         for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
@@ -349,7 +349,8 @@ def get_plugin_manager() -> GeovlaPluginManager:
         _MANAGER = manager
         try:
             manager.load_builtins()
-            manager.load_entrypoints()
+            if not _env_flag("GEOVLA_DISABLE_PLUGIN_AUTOLOAD"):
+                manager.load_entrypoints()
         except PluginError:
             _MANAGER = None
             raise

@@ -15,30 +15,33 @@ def manager(monkeypatch) -> GeovlaPluginManager:
     return GeovlaPluginManager()
 
 
-@pytest.fixture(autouse=True)
-def _requires_plugins(request):
+_ADDED_FOR: dict[str, list[str]] = {}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
     """``@pytest.mark.requires_plugins("hf", "dynvla")``: a test of the installed distribution set (the
-    quickstart, the README's examples). The named entry points are registered in-process for the test even
-    when ``GEOVLA_DISABLE_PLUGIN_AUTOLOAD=1`` (so the core's suite runs the same either way); the test is
-    skipped, naming them, when they are not installed."""
-    marker = request.node.get_closest_marker("requires_plugins")
+    quickstart, the README's examples). The named entry points are registered in-process for the test, before
+    any fixture (module-scoped ones included), even when ``GEOVLA_DISABLE_PLUGIN_AUTOLOAD=1``, so the core's
+    suite runs the same either way; the test is skipped, naming them, when they are not installed."""
+    marker = item.get_closest_marker("requires_plugins")
     if marker is None:
-        yield
         return
     import importlib.metadata as metadata
 
-    from geovla_core.plugins import get_plugin_manager, register_plugin, unregister_plugin
+    from geovla_core.plugins import get_plugin_manager, register_plugin
 
     eps = {ep.name: ep for ep in metadata.entry_points(group="geovla")}
     missing = [name for name in marker.args if name not in eps]
     if missing:
         pytest.skip(f"needs the geovla plugin(s) {', '.join(missing)} installed (scripts/install.sh installs them)")
-    manager, added = get_plugin_manager(), []
-    for name in marker.args:
-        if name not in manager.records:
-            added.append(register_plugin(eps[name].load(), name))
-    try:
-        yield
-    finally:
-        for name in added:
-            unregister_plugin(name)
+    manager = get_plugin_manager()
+    _ADDED_FOR[item.nodeid] = [register_plugin(eps[n].load(), n) for n in marker.args if n not in manager.records]
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_runtest_teardown(item):
+    from geovla_core.plugins import unregister_plugin
+
+    for name in _ADDED_FOR.pop(item.nodeid, []):
+        unregister_plugin(name)

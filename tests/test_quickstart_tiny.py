@@ -10,6 +10,8 @@ import re
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.requires_plugins("hf", "dynvla", "recogdrive")  # the quickstart's backbone and planners
+
 from geovla_core.quickstart import load_quickstart_config, run_quickstart
 from geovla_core.quickstart.report import COLUMNS
 

@@ -111,7 +111,6 @@ def test_entry_point_isolation_with_faked_metadata(manager, monkeypatch):
     """Discovery without installing: fake importlib.metadata.entry_points."""
     import importlib.metadata as md
 
-    monkeypatch.delenv("GEOVLA_DISABLE_PLUGIN_AUTOLOAD", raising=False)  # the switch under test is off here
 
     good = make_plugin("fake_good", geovla_register_planners=planners("from-ep"))
     good.geovla_api = ">=1.0,<2"
@@ -145,7 +144,11 @@ def test_entry_point_isolation_with_faked_metadata(manager, monkeypatch):
     only.load_entrypoints()
     assert list(only.records) == ["good"]
     assert "no such entry point" in only.failures[0].reason
-    monkeypatch.setenv("GEOVLA_DISABLE_PLUGIN_AUTOLOAD", "1")
-    none = type(manager)()
-    none.load_entrypoints()
-    assert not none.records and not none.failures
+    monkeypatch.setenv("GEOVLA_DISABLE_PLUGIN_AUTOLOAD", "1")  # the process-wide manager then loads none
+    from geovla_core.plugins import get_plugin_manager, reset_plugin_manager
+
+    reset_plugin_manager()
+    try:
+        assert all(r.source == "builtin" for r in get_plugin_manager().records.values())
+    finally:
+        reset_plugin_manager()

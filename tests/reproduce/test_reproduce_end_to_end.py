@@ -7,6 +7,8 @@ import json
 
 import pytest
 
+pytestmark = pytest.mark.requires_plugins("hf", "dynvla")  # the quickstart's backbone and planners
+
 from geovla_core.cli.main import main
 from geovla_core.testing import torch_threads
 

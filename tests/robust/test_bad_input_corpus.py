@@ -86,7 +86,8 @@ def _load_plugin(rel: str, path: Path, monkeypatch):
     return manager, registries
 
 
-@pytest.mark.parametrize("rel", sorted(EXPECTED))
+@pytest.mark.parametrize("rel", [pytest.param(r, marks=pytest.mark.requires_plugins("lanelet2")) if r.endswith(".osm") else r
+                                 for r in sorted(EXPECTED)])
 def test_corpus_entry(rel, scoring_scenes, tmp_path, capsys, monkeypatch):
     expect = EXPECTED[rel]
     path = CORPUS / rel

@@ -116,6 +116,7 @@ def test_lane_section_beyond_the_road_warns_and_an_empty_map_is_an_error(tmp_pat
             load_map(p)
 
 
+@pytest.mark.requires_plugins("lanelet2")  # the .osm case
 def test_empty_maps_are_one_error_in_every_format(tmp_path):
     osm = tmp_path / "e.osm"
     osm.write_text("<?xml version='1.0'?><osm version='0.6'><node id='1' lat='49.0' lon='8.4'/></osm>")

@@ -84,6 +84,7 @@ def test_cli_survives_an_exiting_plugin(monkeypatch, capsys):
         self.register(_plugin("quitter", lambda register: sys.exit(5)), "quitter")
 
     monkeypatch.setattr(plugins.GeovlaPluginManager, "load_entrypoints", load)
+    monkeypatch.delenv("GEOVLA_DISABLE_PLUGIN_AUTOLOAD", raising=False)  # the process-wide manager loads them
     plugins.reset_plugin_manager()
     try:
         assert main(["plugins"]) == 0
