@@ -76,7 +76,8 @@ def main() -> None:
           f"interleaved plan() calls")
     sizes = {"dynvla": dict(d_model=64, num_layers=2, num_heads=4, dct_scale=2.0, max_coefficient=96, vocab_size=256),
              "recogdrive": dict(d_model=64, num_layers=4, num_heads=4, noise_repeats=4, initial_noise_scale=0.0)}
-    print(f"\n{'planner':<12}{'variant':<18}{'ms / plan':>10}{'median ratio':>13}{'min ratio':>11}{'extra params':>14}")
+    print(f"\n{'planner':<12}{'variant':<18}{'wall ms':>10}{'wall ratio':>13}{'CPU ms':>10}{'CPU ratio':>13}"
+          f"{'extra params':>14}")
     for name, size in sizes.items():
         factory = get_registry("planner").get(name)
         torch.manual_seed(0)
@@ -91,25 +92,28 @@ def main() -> None:
             p.eval()
             p.plan(inputs[0])  # warm-up
         times = {k: [] for k in planners}
+        cpu = {k: [] for k in planners}  # this thread's CPU time: far less sensitive to other load than wall time
         for i in range(args.calls):
             x = inputs[i % len(inputs)]
             order = list(planners.items())
             order = order[i % len(order):] + order[:i % len(order)]  # rotate so load drifts hit all alike
             for k, p in order:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 p.plan(x)
                 times[k].append(time.perf_counter() - t0)
-        ref, ref_min = statistics.median(times["baseline"]), min(times["baseline"])
+                cpu[k].append(time.thread_time() - c0)
+        ref, ref_cpu = statistics.median(times["baseline"]), statistics.median(cpu["baseline"])
         n_base = sum(q.numel() for q in baseline.decoder.parameters())
         tokens = {k: mean_tokens(p, inputs[: args.calls]) for k, p in planners.items()} if name == "dynvla" else {}
         for k, ts in times.items():
             extra = sum(q.numel() for q in planners[k].decoder.parameters()) - n_base
-            med = statistics.median(ts)
+            med, med_cpu = statistics.median(ts), statistics.median(cpu[k])
             note = ""
             if tokens:  # autoregressive: the cost follows how many tokens each plan decodes
-                per, per_ref = med / tokens[k], ref / tokens["baseline"]
-                note = f"   {tokens[k]:.2f} tokens/plan, per token {per / per_ref:.3f}x"
-            print(f"{name:<12}{k:<18}{1e3 * med:>10.2f}{med / ref:>12.3f}x{min(ts) / ref_min:>10.3f}x{extra:>14,}{note}")
+                per, per_ref = med_cpu / tokens[k], ref_cpu / tokens["baseline"]
+                note = f"   {tokens[k]:.2f} tokens/plan, CPU per token {per / per_ref:.3f}x"
+            print(f"{name:<12}{k:<18}{1e3 * med:>10.2f}{med / ref:>12.3f}x{1e3 * med_cpu:>10.2f}"
+                  f"{med_cpu / ref_cpu:>12.3f}x{extra:>14,}{note}")
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ import shutil
 from pathlib import Path
 from typing import Any, Callable
 
-from ..errors import DatasetError
+from ..errors import ConfigError, DatasetError
 
 DONE = ".complete.json"
 
@@ -53,15 +53,21 @@ class RunStore:
 
     def artefact(self, name: str, build: Callable[[Path], dict[str, Any] | None], fingerprint: dict[str, Any]) -> Path:
         """The directory ``root/name``, built by ``build(dir)`` unless a complete one for the same
-        ``fingerprint`` (the settings it was built from) is there; an incomplete one is removed first."""
+        ``fingerprint`` (the settings it was built from) is there; an incomplete one is removed first, a
+        complete one for other settings is an error (runs already stored were scored on it)."""
         directory = self.root / name
         marker = directory / DONE
         if marker.is_file():
             try:
-                if json.loads(marker.read_text(encoding="utf-8")).get("fingerprint") == fingerprint:
-                    return directory
+                stored = json.loads(marker.read_text(encoding="utf-8")).get("fingerprint")
             except json.JSONDecodeError:
-                pass
+                stored = None
+            if stored == fingerprint:
+                return directory
+            if stored is not None:  # complete, for other settings: never delete what other runs were scored on
+                changed = sorted(k for k in set(stored) | set(fingerprint) if stored.get(k) != fingerprint.get(k))
+                raise ConfigError(f"{directory}: was built with other settings ({', '.join(changed)} differ); "
+                                  f"use another output_dir, or delete {directory} to rebuild it")
         if directory.exists():
             shutil.rmtree(directory)
         directory.mkdir(parents=True)

@@ -48,3 +48,21 @@ def test_only_turning_or_curved_experts_are_drawn():
     straight = Trajectory(np.column_stack([10 * t, 0 * t, 0 * t]), 0.5)
     turn = Trajectory(np.column_stack([10 * t, 0.2 * t**2, np.linspace(0, 0.6, 8)]), 0.5)
     assert not is_turning_or_curved(straight) and is_turning_or_curved(turn)
+
+
+def test_a_complete_artefact_for_other_settings_is_never_deleted(tmp_path):
+    import pytest
+
+    from geovla_core.errors import ConfigError
+    from geovla_core.reproduce.store import RunStore
+
+    store = RunStore(tmp_path)
+    built = []
+    d = store.artefact("data/scenes", lambda p: built.append(p) or (p / "x").write_text("1"), {"n": 10})
+    assert store.artefact("data/scenes", lambda p: built.append(p), {"n": 10}) == d and len(built) == 1
+    with pytest.raises(ConfigError, match="n differ"):
+        store.artefact("data/scenes", lambda p: built.append(p), {"n": 20})
+    assert (d / "x").read_text() == "1"
+    (d / ".complete.json").unlink()  # incomplete (killed mid-build): rebuilt
+    store.artefact("data/scenes", lambda p: built.append(p), {"n": 20})
+    assert len(built) == 2 and not (d / "x").exists()
