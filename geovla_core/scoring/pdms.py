@@ -314,14 +314,15 @@ class PDMScorer:
         chunks = [jobs[i:i + self.chunk_size] for i in range(0, len(jobs), self.chunk_size)]
         out: list[SceneScore] = []
         bar = _progress(len(jobs), self.progress)
-        in_process = isinstance(self.executor, LocalExecutor) and (self.workers == 1 or len(chunks) == 1)
+        ex = self.executor
+        in_process = isinstance(ex, LocalExecutor) and (ex.workers == 1 or len(chunks) == 1)
         if in_process:
             for chunk in chunks:
                 out.extend(score_chunk(chunk, self.cache_dir, self.planner, memo=self._memo))
                 bar.update(len(chunk))
         else:
             tasks = [(c, self.cache_dir, self.planner, self.keep_states) for c in chunks]
-            for res in self.executor.map(_worker, tasks):
+            for res in ex.map(_worker, tasks):
                 out.extend(res)
                 bar.update(len(res))
         bar.close()
