@@ -185,3 +185,31 @@ def changed_keys(old: dict[str, Any], new: dict[str, Any], free: frozenset[str] 
         return {prefix[:-1]: d}
     a, b = flat(json.loads(json.dumps(old, default=str))), flat(json.loads(json.dumps(new, default=str)))
     return sorted(k for k in set(a) | set(b) if k not in free and a.get(k) != b.get(k))
+
+
+def restore_decoder_run(ck: Any, run_key: dict[str, Any], decoder: torch.nn.Module, optimizer: Any, scheduler: Any,
+                        rng: np.random.Generator, *, run_name: str, rank: int = 0) -> tuple[int, list[int]]:
+    """Load a decoder-only run's checkpoint (stage 2, RL) into the decoder, optimiser, scheduler and RNGs.
+
+    Refuses a checkpoint of another run (``run_key`` differs, named) or of another decoder (a weight missing or
+    of another shape). Returns (step, the remaining batch order)."""
+    meta = ck.meta
+    wrong = [k for k, v in run_key.items() if meta.get(k) != v]
+    if wrong:
+        raise CheckpointError(f"{ck.path}: was written by a different {run_name} run ({', '.join(wrong)} differ); "
+                              f"use another output_dir or start without resume")
+    own = dict(decoder.named_parameters())
+    missing = sorted(set(own) - set(ck.params))
+    if missing:
+        raise CheckpointError(f"{ck.path}: lacks decoder weight(s) {', '.join(missing[:3])}")
+    with torch.no_grad():
+        for k, p in own.items():
+            if tuple(ck.params[k].shape) != tuple(p.shape):
+                raise CheckpointError(f"{ck.path}: weight {k} has shape {tuple(ck.params[k].shape)}, "
+                                      f"the decoder's is {tuple(p.shape)}")
+            p.copy_(ck.params[k].to(p.device, p.dtype))
+    optimizer.load_state_dict(ck.optimizer)
+    scheduler.load_state_dict(ck.scheduler)
+    set_rng_state(ck.rng[min(rank, len(ck.rng) - 1)])
+    rng.bit_generator.state = meta["numpy_generator"]
+    return int(ck.step), [int(i) for i in meta["order"]]

@@ -46,7 +46,7 @@ import torch
 from ..errors import ConfigError, ValidationError
 from ..planner import check_planner, images_to_tensor
 from ..types import stack_inputs
-from .checkpoint import CheckpointError, latest_checkpoint, rng_state, save_checkpoint, set_rng_state
+from .checkpoint import latest_checkpoint, restore_decoder_run, rng_state, save_checkpoint
 from .config import OptimSettings
 from ..seeding import derive_seed, isolated_rng
 from .distributed import all_reduce_sum, init_distributed, shutdown
@@ -214,7 +214,8 @@ def _reinforce(planner, dataset, reward_fn, cfg: RLConfig, output_dir, resume, c
     if resume:
         ck = latest_checkpoint(ck_dir)
         if ck is not None:
-            start, order = _restore(ck, run_key, decoder, optimizer, scheduler, rng, dist.rank)
+            start, order = restore_decoder_run(ck, run_key, decoder, optimizer, scheduler, rng,
+                                               run_name="RL", rank=dist.rank)
     log = RunLog(out / "metrics.jsonl", dist.is_main, False, resume_step=start if resume else None)
     reward_time, reward_count = 0.0, 0
     rollout: dict[str, Any] | None = None
@@ -333,23 +334,3 @@ def _loss(decoder, rollout: dict[str, Any], cfg: RLConfig) -> tuple[torch.Tensor
         parts["kl"] = float(kl.detach())
     return loss, parts
 
-
-def _restore(ck: Any, run_key: dict[str, Any], decoder: torch.nn.Module, optimizer: Any, scheduler: Any,
-             rng: np.random.Generator, rank: int) -> tuple[int, list[int]]:
-    meta = ck.meta
-    wrong = [k for k, v in run_key.items() if meta.get(k) != v]
-    if wrong:
-        raise CheckpointError(f"{ck.path}: was written by a different RL run ({', '.join(wrong)} differ); "
-                              f"use another output_dir or start without resume")
-    own = dict(decoder.named_parameters())
-    missing = sorted(set(own) - set(ck.params))
-    if missing:
-        raise CheckpointError(f"{ck.path}: lacks decoder weight(s) {', '.join(missing[:3])}")
-    with torch.no_grad():
-        for k, p in own.items():
-            p.copy_(ck.params[k].to(p.device, p.dtype))
-    optimizer.load_state_dict(ck.optimizer)
-    scheduler.load_state_dict(ck.scheduler)
-    set_rng_state(ck.rng[min(rank, len(ck.rng) - 1)])
-    rng.bit_generator.state = meta["numpy_generator"]
-    return int(ck.step), [int(i) for i in meta["order"]]

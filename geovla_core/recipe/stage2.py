@@ -36,7 +36,7 @@ from .config import CacheSettings, OptimSettings, Stage2Config, load_stage2_conf
 from .distributed import pick_device
 from .feature_cache import FeatureCache, build_feature_cache, open_if_valid
 from ..seeding import isolated_rng
-from .checkpoint import CheckpointError, latest_checkpoint, rng_state, save_checkpoint, set_rng_state
+from .checkpoint import latest_checkpoint, restore_decoder_run, rng_state, save_checkpoint
 from .lora import FrozenParameterError, fingerprint
 from .optim import autocast, build_optimizer, build_scheduler, clip_gradients
 from .runlog import RunLog
@@ -197,7 +197,7 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
     if resume:
         ck = latest_checkpoint(ck_dir)
         if ck is not None:
-            start, order = _restore(ck, run_key, decoder, optimizer, scheduler, rng)
+            start, order = restore_decoder_run(ck, run_key, decoder, optimizer, scheduler, rng, run_name="stage-2")
     log = RunLog(out / "metrics.jsonl", True, False, resume_step=start if resume else None)
     train_time, seen = 0.0, 0
     with _progress(cfg.progress, total, "stage 2") as bar:
@@ -257,30 +257,6 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
     (out / "stage2_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return result
 
-
-def _restore(ck: Any, run_key: dict[str, Any], decoder: torch.nn.Module, optimizer: Any, scheduler: Any,
-             rng: np.random.Generator) -> tuple[int, list[int]]:
-    """Load a checkpoint into the decoder/optimiser/scheduler/RNGs; returns (step, remaining batch order)."""
-    meta = ck.meta
-    wrong = [k for k, v in run_key.items() if meta.get(k) != v]
-    if wrong:
-        raise CheckpointError(f"{ck.path}: was written by a different stage-2 run ({', '.join(wrong)} differ); "
-                              f"use another output_dir or start without resume")
-    own = dict(decoder.named_parameters())
-    missing = sorted(set(own) - set(ck.params))
-    if missing:
-        raise CheckpointError(f"{ck.path}: lacks decoder weight(s) {', '.join(missing[:3])}")
-    with torch.no_grad():
-        for k, p in own.items():
-            if tuple(ck.params[k].shape) != tuple(p.shape):
-                raise CheckpointError(f"{ck.path}: weight {k} has shape {tuple(ck.params[k].shape)}, "
-                                      f"the decoder's is {tuple(p.shape)}")
-            p.copy_(ck.params[k].to(p.device, p.dtype))
-    optimizer.load_state_dict(ck.optimizer)
-    scheduler.load_state_dict(ck.scheduler)
-    set_rng_state(ck.rng[0])
-    rng.bit_generator.state = meta["numpy_generator"]
-    return int(ck.step), [int(i) for i in meta["order"]]
 
 
 def _progress(enabled: bool, total: int, desc: str):
