@@ -21,6 +21,8 @@ Nothing here is used at run time; ``import geovla_core`` does not import it (it 
 
 - :class:`PlannerTests`: the shared test suite of a planner plugin, run with one line
   (``class TestMine(PlannerTests, plugin="pkg.plugin", planner="mine"): pass``; see CONTRIBUTING.md).
+- :class:`RLPlannerTests`: the shared RL test (RL with the PDM reward raises the sampled plans' PDMS on a few
+  scenes) for planners whose decoder exposes ``rl_sample``.
 
 Ready-made pytest fixtures over these (``dataset``, ``backbone``, ``backbone_family``, one torch thread)
 are in :mod:`geovla_core.testing_fixtures`.
@@ -31,7 +33,7 @@ from typing import Any
 from .helpers import (TINY_FAMILY, WEIGHTS_FILE, TinyBackbone, planning_dataset, planning_sample,
                       registered_backbone_family, torch_threads)
 
-__all__ = ["PlannerTests", "TINY_FAMILY", "TinyBackbone", "WEIGHTS_FILE", "planning_dataset", "planning_sample",
+__all__ = ["PlannerTests", "RLPlannerTests", "TINY_FAMILY", "TinyBackbone", "WEIGHTS_FILE", "planning_dataset", "planning_sample",
            "registered_backbone_family", "torch_threads"]
 
 
@@ -41,4 +43,8 @@ def __getattr__(name: str) -> Any:
         from .planners import PlannerTests
 
         return PlannerTests
+    if name == "RLPlannerTests":
+        from .rl import RLPlannerTests
+
+        return RLPlannerTests
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

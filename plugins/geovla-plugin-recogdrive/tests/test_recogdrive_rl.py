@@ -1,59 +1,13 @@
-"""DiffGRPO with geovla's PDM scorer as the reward: on a few scenes of a bundled map, RL raises the mean
-PDMS of the plans the (under-trained) stage-2 planner samples there."""
+"""DiffGRPO's preset (8 chains, std floor 0.04, 0.6^(K-k-1), clip 0.2) with geovla's PDM scorer as the reward
+raises the mean PDMS of the plans the under-trained stage-2 planner samples on a few scenes. The BC anchor is
+off here: on six scenes it holds the policy at the stage-2 one (tests/recipe/test_rl.py checks that it does)."""
 
-from __future__ import annotations
-
-import numpy as np
-import pytest
-import torch
 from geovla_plugin_recogdrive import build_planner
 
-from geovla_core import images_to_tensor, stack_inputs
-from geovla_core.recipe.rl import reinforce
-from geovla_core.recipe.stage2 import finetune
-from geovla_core.testing import TinyBackbone
-
-pytestmark = pytest.mark.slow  # ~30 s: six scenes, 20 stage-2 and 20 RL steps
+from geovla_core.testing import RLPlannerTests
 
 
-@pytest.fixture(scope="module")
-def scenes(tmp_path_factory):
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.dataset import SceneDataset
-    from geovla_core.scoring.from_scene import scoring_scene
-    from geovla_core.scoring.reward import PDMSReward
-
-    out = tmp_path_factory.mktemp("rl_scenes")
-    build_dataset(BuildConfig(maps=[bundled_map_files()[0]], n=6, include_logged=False, seed=0), out)
-    ds = SceneDataset(out)
-    scoring = [scoring_scene(ds.scene(i, load_image=False)) for i in range(len(ds))]
-    return ds, [s.token for s in scoring], PDMSReward(scoring)
-
-
-def _sampled_pdms(planner, ds, tokens, reward, group=16, seed=123):
-    inputs = [ds[i].input for i in range(len(ds))]
-    b = stack_inputs(inputs)
-    with torch.no_grad():
-        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts(inputs))
-    torch.manual_seed(seed)
-    poses, _ = planner.decoder.rl_sample(feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]),
-                                         torch.from_numpy(b["command"]), group=group, std_floor=0.04, noise_clip=5.0)
-    return float(reward([t for t in tokens for _ in range(group)], poses.numpy()).mean())
-
-
-def test_diffgrpo_raises_the_mean_pdms_of_sampled_plans(scenes, tmp_path):
-    ds, tokens, reward = scenes
-    torch.set_num_threads(1)
-    torch.manual_seed(0)
-    planner = build_planner({"backbone": TinyBackbone().eval(), "d_model": 32, "num_layers": 2, "num_heads": 2})
-    finetune(planner, ds, {"max_steps": 20, "batch_size": 6, "progress": False, "device": "cpu",
-                           "optim": {"lr": 3e-3}, "save_planner": False}, tmp_path / "s2")
-    before = _sampled_pdms(planner, ds, tokens, reward)
-    # DiffGRPO's preset (8 chains, std floor 0.04, 0.6^(K-k-1), clip 0.2); the BC anchor off here: on six scenes
-    # it holds the policy at the stage-2 one (tests/recipe/test_rl.py checks that it does)
-    res = reinforce(planner, ds, lambda idx, poses: reward([tokens[i] for i in idx], poses),
-                    {"preset": "diffgrpo", "bc_weight": 0.0, "steps": 20, "scenes_per_step": 6, "device": "cpu",
-                     "progress": False, "optim": {"lr": 1e-2}, "save_planner": False}, tmp_path / "rl")
-    after = _sampled_pdms(planner, ds, tokens, reward)
-    assert after > before + 0.1, (before, after)
-    assert res.reward_samples_per_s > 0 and np.isfinite([r["loss"] for r in res.history]).all()
+class TestReCogDriveDiffGRPO(RLPlannerTests, build=build_planner, rl={"preset": "diffgrpo", "bc_weight": 0.0},
+                             sample={"std_floor": 0.04, "noise_clip": 5.0}, stage2_steps=20,
+                             config={"d_model": 32, "num_layers": 2, "num_heads": 2}):
+    pass
