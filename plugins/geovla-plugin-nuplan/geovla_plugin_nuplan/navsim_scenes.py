@@ -115,16 +115,16 @@ _MAP_APIS: dict[str, Any] = {}
 
 def _pdm_route(map_path: Path, window: LogWindow, where: str) -> tuple[Route, float | None]:
     """NAVSIM's route: PDM-Closed's corrected route lanes and its centreline (:mod:`.pdm_map`)."""
+    from .ego_pose import box_center, rear_axle
     from .map_api import MapAPI
     from .nuplan_map import read_nuplan_layers
-    from .raw_metric_cache import _center, _rear_axle
     from .pdm_map import pdm_closed_map
 
     key = str(Path(map_path).resolve())
     if key not in _MAP_APIS:
         _MAP_APIS[key] = MapAPI(read_nuplan_layers(map_path))
     pose = frame_pose(window.current)
-    pdm = pdm_closed_map(_MAP_APIS[key], _rear_axle(pose), _center(pose), [str(r) for r in window.current["roadblock_ids"]],
+    pdm = pdm_closed_map(_MAP_APIS[key], rear_axle(pose), box_center(pose), [str(r) for r in window.current["roadblock_ids"]],
                          where=where)
     return Route(tuple(pdm.route_lane_ids), np.asarray(pdm.centerline)[:, :2]), pdm.speed_limit_mps
 

@@ -28,9 +28,9 @@ import shapely
 
 from geovla_core.errors import MapError
 
+from .ego_pose import EGO_HALF_LENGTH, EGO_HALF_WIDTH, box_center
 from .map_api import CARPARK_AREA, INTERSECTION, LANE, LANE_CONNECTOR, ROADBLOCK, ROADBLOCK_CONNECTOR, Block, LaneEdge, MapAPI
 
-EGO_HALF_LENGTH, EGO_HALF_WIDTH, REAR_AXLE_TO_CENTER = (4.049 + 1.127) / 2.0, 1.1485, (4.049 + 1.127) / 2.0 - 1.127
 
 
 def _normalize(a):
@@ -221,7 +221,7 @@ def drivable_map(api: MapAPI, center_xy: np.ndarray, radius: float = 100.0) -> t
 def ego_box(pose: np.ndarray) -> shapely.Polygon:
     """The ego's footprint polygon (FL, RL, RR, FR) from its rear-axle pose."""
     h = pose[2]
-    c = pose[:2] + REAR_AXLE_TO_CENTER * np.array([np.cos(h), np.sin(h)])
+    c = box_center(pose)
     fwd, left = np.array([np.cos(h), np.sin(h)]), np.array([np.cos(h + np.pi / 2), np.sin(h + np.pi / 2)])
     pts = [c + EGO_HALF_LENGTH * fwd + EGO_HALF_WIDTH * left, c - EGO_HALF_LENGTH * fwd + EGO_HALF_WIDTH * left,
            c - EGO_HALF_LENGTH * fwd - EGO_HALF_WIDTH * left, c + EGO_HALF_LENGTH * fwd - EGO_HALF_WIDTH * left]

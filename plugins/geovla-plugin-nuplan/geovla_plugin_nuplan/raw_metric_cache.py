@@ -28,8 +28,9 @@ import numpy as np
 from geovla_core.errors import DatasetError
 from geovla_core.scoring import EgoInit, MapPolygon, ScoringScene, Track
 
+from .ego_pose import box_center, rear_axle
 from .map_api import MapAPI
-from .pdm_map import REAR_AXLE_TO_CENTER, PDMClosedMap, pdm_closed_map
+from .pdm_map import PDMClosedMap, pdm_closed_map
 
 NUM_HISTORY_FRAMES, NUM_FUTURE_FRAMES = 4, 10
 AGENT_TYPES = ("vehicle", "pedestrian", "bicycle")
@@ -50,17 +51,6 @@ def pyquaternion_yaw(q: Sequence[float]) -> float:
         if n > 0:
             q = q / n
     return float(np.arctan2(2 * (q[0] * q[3] - q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2)))
-
-
-def _rear_axle(pose: np.ndarray) -> np.ndarray:
-    """nuPlan's EgoState keeps the box centre; its ``rear_axle`` is recomputed from it."""
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    cx, cy = pose[0] + REAR_AXLE_TO_CENTER * c, pose[1] + REAR_AXLE_TO_CENTER * s
-    return np.array([cx + (-REAR_AXLE_TO_CENTER) * c, cy + (-REAR_AXLE_TO_CENTER) * s, pose[2]])
-
-
-def _center(pose: np.ndarray) -> np.ndarray:
-    return np.array([pose[0] + REAR_AXLE_TO_CENTER * np.cos(pose[2]), pose[1] + REAR_AXLE_TO_CENTER * np.sin(pose[2])])
 
 
 @dataclass
@@ -93,7 +83,7 @@ def _frame(d: dict[str, Any], where: str) -> _Frame:
         raise DatasetError(f"{where}: malformed frame ({type(exc).__name__}: {exc})") from None
     if not (len(boxes) == len(names) == len(vel3) == len(tracks)):
         raise DatasetError(f"{where}: anns gt_boxes, gt_names, gt_velocity_3d and track_tokens differ in length")
-    rear = _rear_axle(pose)
+    rear = rear_axle(pose)
     sin, cos = np.sin(rear[2]), np.cos(rear[2])
     objects = []
     for box, name, v, track in zip(boxes, names, vel3, tracks):
@@ -233,8 +223,8 @@ def build_metric_cache(frames: Sequence[dict[str, Any]], api: MapAPI, where: str
     ego = EgoInit(x=float(pose[0]), y=float(pose[1]), heading=float(pose[2]),
                   vx=float(current.velocity[0]), vy=float(current.velocity[1]),
                   ax=float(current.acceleration[0]), ay=float(current.acceleration[1]), time_us=current.timestamp)
-    center = _center(pose)
-    rear = _rear_axle(pose)
+    center = box_center(pose)
+    rear = rear_axle(pose)
     pdm = pdm_closed_map(api, rear, center, current.roadblock_ids, where=f"{where}, frame {NUM_HISTORY_FRAMES - 1}")
     future = parsed[NUM_HISTORY_FRAMES - 1:]
     observation = interpolate_observation(future[:int(TIME_HORIZON_S / GT_STEP_S) + 1])
