@@ -1,5 +1,5 @@
-"""Reading YAML configs with one-sentence errors: a missing file, a YAML syntax error (with its line and
-column), and values whose type differs from the bundled defaults (``scenes.n=many``)."""
+"""Reading YAML configs with one-sentence errors: a missing or unreadable file, a YAML syntax error (with its
+line and column), a file that is not a mapping. Types are checked by the schemas of :mod:`geovla_core.config`."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Any
 
 from .errors import ConfigError
 
-__all__ = ["load_yaml", "check_types_like"]
+__all__ = ["load_yaml"]
 
 
 def load_yaml(path: str | Path) -> Any:
@@ -32,37 +32,3 @@ def load_yaml(path: str | Path) -> Any:
         raise ConfigError(f"{path}: a config must be a mapping of keys to values, got a {type(node).__name__}")
     return node
 
-
-def _kind(value: Any) -> str | None:
-    if isinstance(value, bool):
-        return "a boolean (true/false)"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a number"
-    return None
-
-
-def check_types_like(defaults: Any, merged: Any, where: str = "config", prefix: str = "") -> None:
-    """Every scalar of ``merged`` whose key has an int, float or bool default must have that type
-    (an int is accepted for a float); raises naming the key, the value and the expected type."""
-    from omegaconf import DictConfig
-
-    for key in defaults:
-        if key not in merged:
-            continue
-        d, m = defaults._get_node(key), merged._get_node(key)
-        name = f"{prefix}{key}"
-        if isinstance(d, DictConfig) and isinstance(m, DictConfig):
-            check_types_like(d, m, where, f"{name}.")
-            continue
-        dv = getattr(d, "_value", lambda: None)()
-        mv = getattr(m, "_value", lambda: None)()
-        want = _kind(dv)
-        if want is None or mv is None or isinstance(mv, str) and mv.startswith("${"):
-            continue
-        ok = isinstance(mv, bool) if isinstance(dv, bool) else (
-            isinstance(mv, int) and not isinstance(mv, bool) if isinstance(dv, int) else
-            isinstance(mv, (int, float)) and not isinstance(mv, bool))
-        if not ok:
-            raise ConfigError(f"{where}: {name} = {mv!r} must be {want}")
