@@ -148,6 +148,9 @@ def record_to_scene(rec: Mapping[str, Any], where: str, root: Path | None = None
         ego_state = EgoState(tuple(_get(es, "velocity", where, list)), tuple(_get(es, "acceleration", where, list)))
         field = "agents"
         agents = AgentTracks.from_dict(_get(rec, "agents", where, Mapping))
+        field = "past_agents"
+        pa = rec.get("past_agents")  # optional: datasets built before it was stored lack it
+        past_agents = None if pa is None else AgentTracks.from_dict(_get(rec, "past_agents", where, Mapping))
         field = "route"
         r = rec.get("route")
         route = None if r is None else Route.from_dict(r)
@@ -166,7 +169,7 @@ def record_to_scene(rec: Mapping[str, Any], where: str, root: Path | None = None
             ego_pose=_get(rec, "ego_pose", where, list), history=_get(rec, "history", where, list),
             ego_state=ego_state, command=command, expert=expert, agents=agents, route=route,
             scenario=str(rec.get("scenario", "unknown")), image=image, split=str(rec.get("split", "train")),
-            meta=dict(rec.get("meta") or {}),
+            meta=dict(rec.get("meta") or {}), past_agents=past_agents,
         )
     except DatasetError:
         raise

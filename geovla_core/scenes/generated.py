@@ -2,7 +2,7 @@
 
 Timeline (10 Hz): the simulation starts ``warmup_s`` before the oldest history pose; the scene time
 ``t = 0`` is ``warmup_s + 1.5 s`` in; the expert future is ``t = 0.5 .. 4 s`` and agents are recorded
-for ``t = 0 .. 5 s`` (51 frames). Everything is drawn from the ``numpy.random.Generator`` passed in,
+for ``t = 0 .. 5 s`` (51 frames) and at the history times (``past_agents``). Everything is drawn from the ``numpy.random.Generator`` passed in,
 so a scene is a pure function of (map, seed, index).
 """
 
@@ -22,7 +22,7 @@ from .idm import IDMParams, Vehicle, simulate, speed_profile
 from .labels import classify_expert
 from .routing import (STEP_M, LanePath, chain_path, lane_change_path, maneuver_candidates, random_chain_backward,
                       random_chain_forward)
-from .scene import TRACK_FRAMES, AgentTracks, MapRef, Route, Scene
+from .scene import PAST_FRAMES, PAST_INTERVAL_S, TRACK_FRAMES, AgentTracks, MapRef, Route, Scene
 
 __all__ = ["GeneratorConfig", "generate_scene", "MANEUVERS"]
 
@@ -191,7 +191,8 @@ def generate_scene(rmap: RoadMap, map_ref: MapRef, token: str, rng: np.random.Ge
     kappa = float(np.interp(s_e[anchor_step] / STEP_M, np.arange(len(path.curvature)), path.curvature))
 
     frames = slice(anchor_step, anchor_step + TRACK_FRAMES)
-    ids, types, sizes, poses, vels = [], [], [], [], []
+    past = anchor_step - np.arange(PAST_FRAMES) * int(round(PAST_INTERVAL_S / DT))  # now, -0.5 s, ... (backwards)
+    ids, types, sizes, poses, vels, past_poses, past_vels = [], [], [], [], [], [], []
     for j, (veh, kind) in enumerate(agents, start=1):
         axy, ah = veh.path.at(roll.s[frames, j])
         if np.min(np.linalg.norm(axy - pose0[:2], axis=1)) > 100.0:
@@ -201,11 +202,18 @@ def generate_scene(rmap: RoadMap, map_ref: MapRef, token: str, rng: np.random.Ge
         sizes.append((veh.length, veh.width))
         poses.append(np.column_stack([axy, ah]))
         vels.append(roll.v[frames, j][:, None] * np.column_stack([np.cos(ah), np.sin(ah)]))
+        pxy, ph = veh.path.at(roll.s[past, j])
+        past_poses.append(np.column_stack([pxy, ph]))
+        past_vels.append(roll.v[past, j][:, None] * np.column_stack([np.cos(ph), np.sin(ph)]))
     n = len(ids)
-    tracks = AgentTracks(ids, types, np.array(sizes).reshape(n, 2),
-                         np.stack(poses, axis=1) if n else np.zeros((TRACK_FRAMES, 0, 3)),
-                         np.stack(vels, axis=1) if n else np.zeros((TRACK_FRAMES, 0, 2)),
-                         np.ones((TRACK_FRAMES, n), bool))
+
+    def _tracks(p: list, v: list, t: int, interval: float) -> AgentTracks:
+        return AgentTracks(ids, types, np.array(sizes).reshape(n, 2),
+                           np.stack(p, axis=1) if n else np.zeros((t, 0, 3)),
+                           np.stack(v, axis=1) if n else np.zeros((t, 0, 2)), np.ones((t, n), bool), interval)
+
+    tracks = _tracks(poses, vels, TRACK_FRAMES, DT)
+    past_tracks = _tracks(past_poses, past_vels, PAST_FRAMES, PAST_INTERVAL_S)
     ego_c = xy[frames] + REAR_AXLE_TO_CENTER * np.column_stack([np.cos(h[frames]), np.sin(h[frames])])
     if _collides(ego_c[: FUTURE_STEPS + 1], h[frames][: FUTURE_STEPS + 1], tracks.poses[: FUTURE_STEPS + 1], tracks.sizes):
         return None
@@ -223,4 +231,5 @@ def generate_scene(rmap: RoadMap, map_ref: MapRef, token: str, rng: np.random.Ge
         ego_state=EgoState((v0, 0.0), (a0, v0 * v0 * kappa)), command=command,
         expert=Trajectory(fut), agents=tracks, route=route, scenario=scenario,
         meta={"maneuver": maneuver, "ego_lane": path.lane_ids[path.lane_index[int(s_e[anchor_step] // STEP_M)]]},
+        past_agents=past_tracks,
     )

@@ -23,7 +23,7 @@ from geovla_core.types import EgoState, Trajectory
 from .command import navsim_command
 from .frames import center_to_rear_axle, rotate_vectors, world_to_ego_poses, wrap_angle
 from .labels import classify_expert
-from .scene import TRACK_FRAMES, TRACK_INTERVAL_S, AgentTracks, MapRef, Route, Scene
+from .scene import PAST_FRAMES, PAST_INTERVAL_S, TRACK_FRAMES, TRACK_INTERVAL_S, AgentTracks, MapRef, Route, Scene
 
 __all__ = ["EGO_TYPES", "logged_scenes", "track_states", "ego_anchor_times"]
 
@@ -100,6 +100,26 @@ def _route(rmap: RoadMap, track: LoggedTrack, t0: float) -> Route | None:
     return Route(lane_ids, line) if len(line) >= 2 else None
 
 
+def _tracks(others: list[LoggedTrack], times: np.ndarray, interval: float) -> AgentTracks:
+    """The obstacles observed at some of ``times`` (one frame each), as :class:`AgentTracks`."""
+    ids, types, sizes, poses, vels, valid = [], [], [], [], [], []
+    for o in others:
+        p, v, ok = track_states(o, times)
+        if not ok.any():
+            continue
+        ids.append(o.id)
+        types.append(o.obstacle_type)
+        sizes.append((o.length, o.width))
+        poses.append(p)
+        vels.append(v)
+        valid.append(ok)
+    n, t = len(ids), len(times)
+    return AgentTracks(ids, types, np.array(sizes).reshape(n, 2),
+                       np.stack(poses, 1) if n else np.zeros((t, 0, 3)),
+                       np.stack(vels, 1) if n else np.zeros((t, 0, 2)),
+                       np.stack(valid, 1) if n else np.zeros((t, 0), bool), interval)
+
+
 def _scene(rmap: RoadMap, map_ref: MapRef, ego: LoggedTrack, others: list[LoggedTrack], t0: float,
            token: str) -> Scene:
     h_times = t0 + np.array([-1.5, -1.0, -0.5, 0.0])
@@ -118,30 +138,15 @@ def _scene(rmap: RoadMap, map_ref: MapRef, ego: LoggedTrack, others: list[Logged
     v_ego = rotate_vectors(vel[1], -pose0[2])
     a_ego = rotate_vectors(acc, -pose0[2])
 
-    frames = t0 + np.arange(TRACK_FRAMES) * TRACK_INTERVAL_S
-    ids, types, sizes, poses, vels, valid = [], [], [], [], [], []
-    for o in others:
-        p, v, ok = track_states(o, frames)
-        if not ok.any():
-            continue
-        ids.append(o.id)
-        types.append(o.obstacle_type)
-        sizes.append((o.length, o.width))
-        poses.append(p)
-        vels.append(v)
-        valid.append(ok)
-    n = len(ids)
-    tracks = AgentTracks(ids, types, np.array(sizes).reshape(n, 2),
-                         np.stack(poses, 1) if n else np.zeros((TRACK_FRAMES, 0, 3)),
-                         np.stack(vels, 1) if n else np.zeros((TRACK_FRAMES, 0, 2)),
-                         np.stack(valid, 1) if n else np.zeros((TRACK_FRAMES, 0), bool))
+    tracks = _tracks(others, t0 + np.arange(TRACK_FRAMES) * TRACK_INTERVAL_S, TRACK_INTERVAL_S)
+    past = _tracks(others, t0 - np.arange(PAST_FRAMES) * PAST_INTERVAL_S, PAST_INTERVAL_S)  # backwards from now
     route = _route(rmap, ego, t0)
     command = navsim_command(None if route is None else route.centerline, pose0)
     return Scene(
         token=token, kind="logged", map_ref=map_ref, ego_pose=pose0, history=hist,
         ego_state=EgoState(tuple(v_ego), tuple(a_ego)), command=command, expert=Trajectory(fut),
         agents=tracks, route=route, scenario=classify_expert(fut, float(np.hypot(*v_ego))),
-        meta={"ego_track": ego.id, "t0": float(t0), "log_dt": ego.dt},
+        meta={"ego_track": ego.id, "t0": float(t0), "log_dt": ego.dt}, past_agents=past,
     )
 
 

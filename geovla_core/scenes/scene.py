@@ -27,10 +27,13 @@ from geovla_core.types import (
 
 from .frames import ego_to_world_poses, rotate_vectors, world_to_ego_poses
 
-__all__ = ["MapRef", "AgentTracks", "Route", "Scene", "TRACK_FRAMES", "TRACK_INTERVAL_S", "SCENE_KINDS"]
+__all__ = ["MapRef", "AgentTracks", "Route", "Scene", "TRACK_FRAMES", "TRACK_INTERVAL_S", "SCENE_KINDS",
+           "PAST_FRAMES", "PAST_INTERVAL_S"]
 
 TRACK_FRAMES = 51  # 0 .. 5 s at 10 Hz, what NAVSIM's TTC needs
 TRACK_INTERVAL_S = 0.1
+PAST_FRAMES = 4  # the history times: 0, -0.5, -1.0, -1.5 s (NAVSIM's 2 Hz history frames)
+PAST_INTERVAL_S = 0.5
 SCENE_KINDS = ("logged", "generated")
 BUNDLED_PREFIX = "bundled:"
 
@@ -187,6 +190,12 @@ class Route:
 class Scene:
     """One planning sample. ``image`` may be None until rendered or loaded.
 
+    ``past_agents`` (optional; older datasets lack it) holds the other agents at the history times, going
+    BACKWARDS: its frame ``k`` is ``k * interval_s`` before the scene time (frame 0 = now, default frames at
+    0, -0.5, -1.0, -1.5 s), world box-centre poses like ``agents``; with the ego's history it is what an
+    earlier camera frame (DynVLA's t - 1 s) needs. :meth:`ego_pose_at` and :meth:`agents_at` give the ego
+    pose and the agent boxes at any stored time, past or future.
+
     ``scenario`` says what the expert does (``straight``, ``left_turn``, ``right_turn``,
     ``lane_change_left``, ``lane_change_right``, ``merge``, ``follow`` ...); ``kind`` is ``logged``
     (real recorded traffic) or ``generated`` (IDM traffic on a sampled route).
@@ -206,10 +215,13 @@ class Scene:
     image: np.ndarray | None = None
     split: str = "train"
     meta: dict[str, Any] = field(default_factory=dict)
+    past_agents: AgentTracks | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in SCENE_KINDS:
             raise ValidationError(f"Scene.kind must be one of {SCENE_KINDS}, got {self.kind!r}")
+        if self.past_agents is not None and not isinstance(self.past_agents, AgentTracks):
+            raise ValidationError(f"Scene.past_agents must be AgentTracks or None, got {type(self.past_agents).__name__}")
         object.__setattr__(self, "ego_pose", _arr(self.ego_pose, (3,), "Scene.ego_pose"))
         object.__setattr__(self, "history", _arr(self.history, (NAVSIM_HISTORY_POSES, 3), "Scene.history"))
         object.__setattr__(self, "command", Command.parse(self.command))
@@ -241,6 +253,35 @@ class Scene:
         """The scene's RoadMap (cached per process)."""
         return self.map_ref.load()
 
+    def ego_pose_at(self, seconds: float) -> np.ndarray:
+        """World rear-axle pose ``seconds`` from the scene time: a history pose (``<= 0``) or an expert pose
+        (``> 0``), on their 0.5 s grids."""
+        s = float(seconds)
+        if s <= 1e-9:
+            k = len(self.history) - 1 + int(round(s / PAST_INTERVAL_S))
+            if not (0 <= k < len(self.history)) or abs((k - len(self.history) + 1) * PAST_INTERVAL_S - s) > 1e-6:
+                raise ValidationError(f"scene {self.token}: no history pose at {s:+g} s")
+            return ego_to_world_poses(self.history[k][None], self.ego_pose)[0]
+        k = int(round(s / self.expert.interval_s)) - 1
+        if not (0 <= k < self.expert.num_poses) or abs((k + 1) * self.expert.interval_s - s) > 1e-6:
+            raise ValidationError(f"scene {self.token}: no expert pose at {s:+g} s")
+        return ego_to_world_poses(self.expert.poses[k][None], self.ego_pose)[0]
+
+    def agents_at(self, seconds: float) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+        """The agents observed ``seconds`` from the scene time: world box-centre poses ``(M, 3)``, sizes
+        ``(M, 2)`` and types. Future times (``>= 0``) come from ``agents``, past ones from ``past_agents``."""
+        s = float(seconds)
+        tracks = self.agents if s >= -1e-9 else self.past_agents
+        if tracks is None:
+            raise ValidationError(f"scene {self.token}: no past agent states (a dataset built before they were "
+                                  f"stored); rebuild the scenes to render {s:+g} s")
+        k = int(round(abs(s) / tracks.interval_s))
+        if abs(k * tracks.interval_s - abs(s)) > 1e-6 or k >= tracks.num_frames:
+            raise ValidationError(f"scene {self.token}: no agent frame at {s:+g} s "
+                                  f"({tracks.num_frames} frames of {tracks.interval_s} s)")
+        ok = tracks.valid[k] if tracks.num_agents else np.zeros(0, bool)
+        return tracks.poses[k, ok], tracks.sizes[ok], tuple(t for t, v in zip(tracks.types, ok) if v)
+
     def to_record(self, image_path: str | None) -> dict[str, Any]:
         """The JSON record of the dataset's ``scenes.jsonl`` (see :mod:`geovla_core.scenes.dataset`)."""
         return {
@@ -257,4 +298,5 @@ class Scene:
             "image": image_path,
             "image_shape": None if self.image is None else list(np.asarray(self.image).shape),
             "meta": self.meta,
+            **({} if self.past_agents is None else {"past_agents": self.past_agents.to_dict()}),
         }

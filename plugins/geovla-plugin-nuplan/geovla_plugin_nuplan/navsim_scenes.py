@@ -56,9 +56,8 @@ def _command(frame: dict[str, Any], where: str) -> Command:
     return Command(i)
 
 
-def _agents(window: LogWindow, where: str) -> AgentTracks:
-    frames = window.frames[window.num_history - 1:]
-    t_frames = np.arange(len(frames)) * FRAME_INTERVAL_S
+def _annotations(frames: Sequence[dict[str, Any]]):
+    """Per track token, in first-seen order: ids, types, sizes and ``{frame index: (world pose, velocity)}``."""
     ids: list[str] = []
     index: dict[str, int] = {}
     per: list[dict[int, tuple[np.ndarray, np.ndarray]]] = []
@@ -87,6 +86,29 @@ def _agents(window: LogWindow, where: str) -> AgentTracks:
                 types.append(str(anns["gt_names"][j]))
                 sizes.append((float(boxes[j, 3]), float(boxes[j, 4])))
             per[index[tok]][k] = (np.array([xy[j, 0], xy[j, 1], heading[j]]), v_world[j])
+    return ids, types, sizes, per
+
+
+def _past_agents(window: LogWindow) -> AgentTracks:
+    """The agents at the history frames, backwards from now (frame k = k * 0.5 s before the scene time)."""
+    frames = window.frames[: window.num_history][::-1]
+    ids, types, sizes, per = _annotations(frames)
+    n, t = len(ids), len(frames)
+    poses, velocity, valid = np.zeros((t, n, 3)), np.zeros((t, n, 2)), np.zeros((t, n), bool)
+    for a in range(n):
+        ks = np.array(sorted(per[a]))
+        for k in range(t):  # unobserved frames hold the nearest observed state (arrays stay finite)
+            near = int(ks[np.argmin(np.abs(ks - k))])
+            poses[k, a], velocity[k, a] = per[a][near]
+            valid[k, a] = near == k
+    return AgentTracks(tuple(ids), tuple(types), np.array(sizes).reshape(n, 2), poses, velocity, valid,
+                       FRAME_INTERVAL_S)
+
+
+def _agents(window: LogWindow, where: str) -> AgentTracks:
+    frames = window.frames[window.num_history - 1:]
+    t_frames = np.arange(len(frames)) * FRAME_INTERVAL_S
+    ids, types, sizes, per = _annotations(frames)
     n = len(ids)
     times = np.arange(TRACK_FRAMES) * TRACK_INTERVAL_S
     poses = np.zeros((TRACK_FRAMES, n, 3))
@@ -172,6 +194,7 @@ def navsim_scene(window: LogWindow, maps_root: str | Path, sensor_root: str | Pa
               "scene_token": str(cur.get("scene_token", "")), "map_location": str(cur["map_location"]),
               "roadblock_ids": [str(r) for r in cur["roadblock_ids"]], "time_us": int(cur["timestamp"]),
               "camera": CAMERA, "speed_limit_mps": speed_limit},
+        past_agents=_past_agents(window),
     )
     return RecordedScene(scene, image_bytes=data, image_suffix=img_path.suffix.lower() or ".jpg")
 

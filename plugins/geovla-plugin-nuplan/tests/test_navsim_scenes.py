@@ -224,3 +224,24 @@ def test_holdout_split_and_cli_limit(navsim_root, tmp_path) -> None:
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["num_scenes"] == 3 and manifest["counts"]["split"] == {"holdout": 3}
     assert main(["qa", "build", "--scenes", str(out), "--out", str(tmp_path / "qa"), "--n", "5"]) != 0
+
+
+def test_past_agents_are_the_history_frames_annotations() -> None:
+    """``Scene.past_agents``: the boxes of history frames 3, 2, 1, 0 (backwards, 0.5 s apart) in the world frame."""
+    sc = list(iter_navsim_scenes(DATA / "navsim-raw", "synthetic"))[0].scene
+    frames = read_log(DATA / "navsim-raw" / "navsim_logs" / "synthetic" / f"{RAW_LOG}.pkl")
+    past = sc.past_agents
+    assert past.num_frames == 4 and past.interval_s == 0.5
+    np.testing.assert_allclose(past.poses[0], sc.agents.poses[0, [sc.agents.ids.index(i) for i in past.ids]],
+                               atol=1e-9)
+    for k in range(4):
+        f = frames[3 - k]
+        ego = frame_pose(f)
+        boxes = np.asarray(f["anns"]["gt_boxes"], dtype=np.float64)
+        for j, tok in enumerate(f["anns"]["track_tokens"]):
+            a = past.ids.index(str(tok))
+            assert past.valid[k, a]
+            c, s = np.cos(ego[2]), np.sin(ego[2])
+            want = [c * boxes[j, 0] - s * boxes[j, 1] + ego[0], s * boxes[j, 0] + c * boxes[j, 1] + ego[1]]
+            np.testing.assert_allclose(past.poses[k, a, :2], want, atol=1e-9)
+    np.testing.assert_allclose(sc.agents_at(-1.0)[0], past.poses[2][past.valid[2]])
