@@ -289,7 +289,7 @@ class RoadMap:
         lanes outside the view are dropped."""
         from geovla_core.maps.view import crop_to_ego
 
-        return crop_to_ego(self, pose, radius)
+        return RoadMap(self.name, self.source_format, self.source_path, *crop_to_ego(self, pose, radius), warn=False)
 
     def __repr__(self) -> str:
         return (

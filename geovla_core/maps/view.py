@@ -1,8 +1,11 @@
-"""Cropping a :class:`RoadMap` to a disc around an ego pose and moving it into the ego frame."""
+"""Cropping a road map to a disc around an ego pose and moving it into the ego frame.
+
+:meth:`RoadMap.view <geovla_core.maps.roadmap.RoadMap.view>` builds the new map from the parts made here, so
+this module never needs the map class (imports run one way: ``roadmap`` -> ``view``)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import shapely
@@ -19,10 +22,32 @@ from geovla_core.maps.model import (
     polygonal,
 )
 
-if TYPE_CHECKING:
-    from geovla_core.maps.roadmap import RoadMap
+__all__ = ["CroppedParts", "crop_to_ego"]
 
-__all__ = ["crop_to_ego"]
+
+class _Map(Protocol):
+    """What cropping reads of a :class:`~geovla_core.maps.roadmap.RoadMap`."""
+
+    name: str
+    tree: Any
+    lane_ids: list[str]
+    lanes: dict[str, Lane]
+    intersections: dict[str, Intersection]
+    crosswalks: dict[str, Crosswalk]
+    boundaries: dict[str, RoadBoundary]
+    areas: dict[str, Area]
+    metadata: dict[str, Any]
+
+
+class CroppedParts(NamedTuple):
+    """The contents of a cropped map, in the order of ``RoadMap``'s constructor after its path."""
+
+    lanes: dict[str, Lane]
+    intersections: list[Intersection]
+    crosswalks: list[Crosswalk]
+    boundaries: list[RoadBoundary]
+    areas: list[Area]
+    metadata: dict[str, Any]
 
 
 def _ego_geom(geom, pose: Pose):
@@ -66,11 +91,9 @@ def _cut_lane(lane: Lane, disc, pose: Pose) -> Lane | None:
     )
 
 
-def crop_to_ego(rmap: RoadMap, pose: Pose, radius: float) -> RoadMap:
-    """See :meth:`RoadMap.view`. Each kept lane's ``attributes["s_offset"]`` is where its cropped
-    centerline starts along the original one."""
-    from geovla_core.maps.roadmap import RoadMap
-
+def crop_to_ego(rmap: _Map, pose: Pose, radius: float) -> CroppedParts:
+    """The parts of :meth:`RoadMap.view <geovla_core.maps.roadmap.RoadMap.view>`. Each kept lane's
+    ``attributes["s_offset"]`` is where its cropped centerline starts along the original one."""
     if not radius > 0:
         raise ValueError(f"view radius must be positive, got {radius}")
     disc = Point(pose[0], pose[1]).buffer(float(radius), quad_segs=32)
@@ -112,5 +135,4 @@ def crop_to_ego(rmap: RoadMap, pose: Pose, radius: float) -> RoadMap:
             bid = b.id if len(parts) == 1 else f"{b.id}:{k}"
             boundaries.append(RoadBoundary(bid, to_ego(shapely.get_coordinates(part), pose), b.line_type))
     meta = dict(rmap.metadata, view_of=rmap.name, view_pose=tuple(map(float, pose)), view_radius=float(radius))
-    return RoadMap(rmap.name, rmap.source_format, rmap.source_path, lanes, inters, crosswalks, boundaries,
-                   areas, meta, warn=False)
+    return CroppedParts(lanes, inters, crosswalks, boundaries, areas, meta)

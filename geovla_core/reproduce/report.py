@@ -9,6 +9,7 @@ import numpy as np
 
 from .stats import paired_bootstrap, score_matrix
 
+PLANNER_LABELS = {"recogdrive": "ReCogDrive", "dynvla": "DynVLA"}
 METRICS = (("NC", "nc"), ("DAC", "dac"), ("TTC", "ttc"), ("C", "comfort"), ("EP", "ep"), ("PDMS", "score"))
 ROW_LABELS = {
     "table1": {("baseline", "none"): "{planner}", ("static", "none"): "{planner} + Geo-VLA"},
@@ -72,8 +73,6 @@ def build_table(table: str, groups: Sequence[tuple[str, list[tuple[str, str]]]],
 
 
 def _label(planner: str) -> str:
-    from .runner import PLANNER_LABELS
-
     return PLANNER_LABELS.get(planner, planner)
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..plugins import get_registry
 from ..seeding import derive_seed, isolated_rng
+from .report import PLANNER_LABELS
 from .store import RunStore
 
 DEFAULT_CONFIG = "reproduce"  # geovla_core/configs/reproduce.yaml (package data)
@@ -32,7 +33,6 @@ TABLES = ("table1", "table2", "table3", "probe")
 SETS = {"same_map": "new scenes on the training maps", "held_out_maps": "maps held out of training"}
 CONDITIONS = ("baseline", "static", "dynamic")
 VARIANTS = ("none", "hdmap", "lanes")
-PLANNER_LABELS = {"recogdrive": "ReCogDrive", "dynvla": "DynVLA"}
 
 
 def load_protocol(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Any:
