@@ -32,6 +32,27 @@ def curved_scene_indices(dataset: Any, indices: Sequence[int], k: int) -> list[i
     return [i for _, i in sorted(scored)[:k]]
 
 
+def _pyplot():
+    """``matplotlib.pyplot`` on the file-only Agg backend (imported when a figure is drawn)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, out: Path) -> Path:
+    """Lay ``fig`` out and write it to ``out``, complete or not at all (a hidden sibling renamed into place)."""
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.tmp.png")
+    fig.savefig(tmp, dpi=90)
+    _pyplot().close(fig)
+    tmp.replace(out)
+    return out
+
+
 def _box(cx: float, cy: float, h: float, length: float, width: float) -> np.ndarray:
     c, s = np.cos(h), np.sin(h)
     dx = np.array([1, 1, -1, -1, 1]) * length / 2
@@ -62,10 +83,7 @@ def draw_qualitative(dataset: Any, tokens: Sequence[str], methods: Mapping[str, 
     """One row per scene: the front image, then the bird's-eye map with the other vehicles, the expert and
     each method's trajectory (``methods[name][token]`` = poses). Every panel has both axes labelled and
     its own legend."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     from ..scenes.bev import draw_map_ego
 
@@ -111,22 +129,12 @@ def draw_qualitative(dataset: Any, tokens: Sequence[str], methods: Mapping[str, 
         ax.legend(loc="lower right", fontsize=7)
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    tmp.replace(out)
-    return out
+    return _save(fig, out)
 
 
 def draw_differences(rows: Sequence[Mapping[str, Any]], out: Path, title: str) -> Path | None:
     """Forest plot: each row's PDMS minus its baseline with the 95 % interval, one marker per held-out set."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     items = [r for r in rows if r.get("pdms_minus_baseline")]
     if not items:
         return None
@@ -145,13 +153,7 @@ def draw_differences(rows: Sequence[Mapping[str, Any]], out: Path, title: str) -
     uniq = dict(zip(labels, handles))
     ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc="best")
     ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    tmp.replace(out)
-    return out
+    return _save(fig, out)
 
 
 __all__ = ["curved_scene_indices", "draw_agents", "draw_differences", "draw_qualitative", "is_turning_or_curved",
