@@ -3,7 +3,7 @@
 Public API (what plugins may import)::
 
     from geovla_core import hookimpl, apply, get_registry
-    from geovla_core import PlanningInput, EgoState, Command, Trajectory
+    from geovla_core import PlanningInput, EgoState, Command, Trajectory, InvalidPlan
     from geovla_core import Backbone, BackboneOutput, PromptBuilder, ActionDecoder, Planner, VLAPlanner
     from geovla_core import PretrainedPlanner, DecoderConfig   # subclass these to write a planner plugin
     from geovla_core import lazy_factory                       # register a factory without importing it
@@ -33,16 +33,16 @@ from .errors import (
 )
 from .hookspecs import hookimpl
 from .plugins import get_plugin_manager, get_registry, lazy_factory, register_plugin, unregister_plugin
-from .types import Command, EgoState, PlanningInput, Trajectory, stack_inputs
+from .types import Command, EgoState, InvalidPlan, PlanningInput, Trajectory, plans_from_poses, stack_inputs
 from .version import API_VERSION, __version__
 
 __all__ = [
     "API_VERSION", "ActionDecoder", "Backbone", "BackboneOutput", "Command", "ConfigError", "DatasetError",
-    "DecoderConfig", "EgoState", "GeovlaError", "LoraTargets", "MapError", "NavsimPromptBuilder", "Planner",
+    "DecoderConfig", "EgoState", "GeovlaError", "InvalidPlan", "LoraTargets", "MapError", "NavsimPromptBuilder", "Planner",
     "PlanningInput", "PluginError", "PretrainedPlanner", "PromptBuilder", "RegistrationError", "Trajectory",
     "TrajectoryError", "UnknownNameError", "VLAPlanner", "ValidationError", "__version__", "apply",
     "check_planner", "get_plugin_manager", "get_registry", "hookimpl", "images_to_tensor", "lazy_factory",
-    "load_decoder_state", "read_planner", "register_plugin", "resolve_backbone", "save_planner",
+    "load_decoder_state", "plans_from_poses", "read_planner", "register_plugin", "resolve_backbone", "save_planner",
     "saved_planner_backbone", "stack_inputs", "unregister_plugin",
 ]
 
@@ -51,7 +51,7 @@ _PLANNER_NAMES = {
     "ActionDecoder", "Backbone", "BackboneOutput", "LoraTargets", "NavsimPromptBuilder", "Planner",
     "PromptBuilder", "VLAPlanner", "check_planner", "images_to_tensor",
 }
-_SAVING_NAMES = {"load_decoder_state", "read_planner", "save_planner", "saved_planner_backbone"}
+_SAVING_NAMES = {"load_decoder_state", "plans_from_poses", "read_planner", "save_planner", "saved_planner_backbone"}
 _PRETRAINED_NAMES = {"DecoderConfig", "PretrainedPlanner"}
 
 

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from .errors import ValidationError
-from .types import Command, EgoState, PlanningInput, Trajectory, stack_inputs
+from .types import Command, EgoState, InvalidPlan, PlanningInput, Trajectory, plans_from_poses, stack_inputs
 
 
 @dataclass
@@ -204,7 +204,9 @@ class VLAPlanner(torch.nn.Module):
         return [self.prompt_builder(x.history, x.ego_state, x.command) for x in inputs]
 
     @torch.no_grad()
-    def plan_batch(self, inputs: Sequence[PlanningInput]) -> list[Trajectory]:
+    def plan_batch(self, inputs: Sequence[PlanningInput]) -> list[Trajectory | InvalidPlan]:
+        """One plan per input; a sample whose decoder output is non-finite gets an :class:`InvalidPlan`
+        (counted invalid by the scorers), the others are planned normally."""
         batch = stack_inputs(inputs)
         device = next(self.decoder.parameters()).device
         feats = self.backbone.encode(images_to_tensor(batch["images"]).to(device), self.prompts(inputs))
@@ -214,11 +216,11 @@ class VLAPlanner(torch.nn.Module):
             torch.from_numpy(batch["ego_state"]).to(device),
             torch.from_numpy(batch["command"]).to(device),
         )
-        out = poses.detach().float().cpu().numpy()
-        return [Trajectory(p, interval_s=self.decoder.interval_s) for p in out]
+        return plans_from_poses(poses.detach().float().cpu().numpy(), self.decoder.interval_s)
 
-    def plan(self, inputs: PlanningInput) -> Trajectory:
-        """The planner's unchanged inference interface: one input, one trajectory."""
+    def plan(self, inputs: PlanningInput) -> Trajectory | InvalidPlan:
+        """The planner's unchanged inference interface: one input, one trajectory (an :class:`InvalidPlan`
+        where the decoder's output diverged)."""
         was_training = self.training
         self.eval()
         try:

@@ -144,6 +144,33 @@ class Trajectory:
 
 
 @dataclass(frozen=True)
+class InvalidPlan:
+    """A planner's output for one sample that is not a plan (e.g. a diverged, non-finite decoder output).
+
+    ``plan_batch`` returns one in that sample's place, the rest of the batch planned normally. The scorers
+    count it as an invalid scene with ``reason`` (see :func:`geovla_core.scoring.as_trajectory`), as NAVSIM
+    counts a failed agent; it is never turned into a made-up (e.g. pose-0) trajectory.
+    """
+
+    reason: str
+    num_poses: int = NAVSIM_FUTURE_POSES
+    interval_s: float = NAVSIM_FUTURE_INTERVAL_S
+
+    def to_dict(self) -> dict[str, Any]:
+        """The predictions-file entry: no poses, the reason kept (scored as invalid when read back)."""
+        return {"poses": None, "interval_length": self.interval_s, "invalid": self.reason}
+
+
+def plans_from_poses(poses: np.ndarray, interval_s: float,
+                     reason: str = "the decoder's output is non-finite (diverged)") -> list["Trajectory | InvalidPlan"]:
+    """``(B, n, 3)`` decoder output -> one :class:`Trajectory` per sample, an :class:`InvalidPlan` where a
+    sample has a non-finite value (that sample only)."""
+    arr = np.asarray(poses, dtype=np.float64)
+    return [Trajectory(p, interval_s=interval_s) if np.isfinite(p).all()
+            else InvalidPlan(reason, num_poses=int(p.shape[0]), interval_s=float(interval_s)) for p in arr]
+
+
+@dataclass(frozen=True)
 class PlanningInput:
     """What a planner sees at time t: front image I_t, ego history H_t, ego state s_t, command c_t.
 

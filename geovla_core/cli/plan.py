@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Any
+
+from ..types import InvalidPlan
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -100,9 +103,7 @@ def run(args: argparse.Namespace) -> int:
     if args.output and str(args.output).endswith(".jsonl"):
         from ..atomic import atomic_write_text
 
-        atomic_write_text(args.output, "".join(json.dumps({"token": t, "poses": tr.poses.tolist(),
-                                                           "interval_length": tr.interval_s}) + "\n"
-                                               for t, tr in trajectories))
+        atomic_write_text(args.output, "".join(json.dumps({"token": t, **_entry(tr)}) + "\n" for t, tr in trajectories))
         print(f"{args.output}: {len(trajectories)} trajectories")
         return 0
     results = [{"token": t, "trajectory": tr.to_dict()} for t, tr in trajectories]
@@ -114,3 +115,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(text)
     return 0
+
+
+def _entry(plan: Any) -> dict[str, Any]:
+    """A predictions-file entry at full precision; an invalid plan keeps its reason (scored invalid)."""
+    if isinstance(plan, InvalidPlan):
+        return plan.to_dict()
+    return {"poses": plan.poses.tolist(), "interval_length": plan.interval_s}

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import TrajectoryError
-from ..types import Trajectory
+from ..types import InvalidPlan, Trajectory
 from .constants import HORIZON_S
 from .errors import PredictionError
 from .jsonl import json_lines
@@ -36,6 +36,10 @@ PREDICTIONS_FORMAT = "geovla-predictions/1"
 def as_trajectory(value: Any, where: str = "prediction") -> Trajectory:
     """A :class:`Trajectory` from a Trajectory, a ``{"poses", "interval_length"}`` mapping or an ``(n, 3)``
     array (0.5 s apart); checks what NAVSIM needs: finite poses, a positive interval, a 4 s horizon."""
+    if isinstance(value, InvalidPlan):
+        raise PredictionError(f"{where}: invalid plan ({value.reason})")
+    if isinstance(value, Mapping) and value.get("invalid") is not None and value.get("poses") is None:
+        raise PredictionError(f"{where}: invalid plan ({value['invalid']})")
     try:
         if isinstance(value, Trajectory):
             traj = value
@@ -92,7 +96,10 @@ def _entry(obj: Any, where: str) -> dict:
     interval = obj.get("interval_length", obj.get("interval_s", 0.5))
     if isinstance(interval, bool) or not isinstance(interval, (int, float)) or not math.isfinite(interval):
         raise PredictionError(f"{where}.interval_length: expected a finite number, got {interval!r}")
-    return {"poses": obj["poses"], "interval_length": float(interval)}
+    entry = {"poses": obj["poses"], "interval_length": float(interval)}
+    if obj.get("invalid") is not None:  # a plan the planner marked invalid (InvalidPlan.to_dict): scored invalid
+        entry["invalid"] = str(obj["invalid"])
+    return entry
 
 
 def load_predictions(path: str | Path) -> dict[str, dict]:
@@ -130,12 +137,14 @@ def load_predictions(path: str | Path) -> dict[str, dict]:
     return out
 
 
-def dump_predictions(predictions: Mapping[str, Trajectory], path: str | Path) -> None:
-    """Write ``{token: Trajectory}`` as a predictions file (.json or .jsonl by suffix), atomically."""
+def dump_predictions(predictions: Mapping[str, Trajectory | InvalidPlan], path: str | Path) -> None:
+    """Write ``{token: Trajectory}`` as a predictions file (.json or .jsonl by suffix), atomically; an
+    :class:`InvalidPlan` is written with ``"poses": null`` and its reason (scored invalid when read back)."""
     from ..atomic import atomic_write_text
 
     path = Path(path)
-    rows = {t: {"poses": np.asarray(tr.poses).tolist(), "interval_length": tr.interval_s}
+    rows = {t: tr.to_dict() if isinstance(tr, InvalidPlan)
+            else {"poses": np.asarray(tr.poses).tolist(), "interval_length": tr.interval_s}
             for t, tr in predictions.items()}
     if path.suffix == ".jsonl":
         atomic_write_text(path, "".join(json.dumps({"token": t, **r}) + "\n" for t, r in rows.items()))

@@ -31,7 +31,7 @@ from torch import nn
 
 from ..errors import ConfigError, ValidationError
 from ..planner import BackboneOutput, VLAPlanner, images_to_tensor
-from ..types import PlanningInput, Trajectory, stack_inputs
+from ..types import InvalidPlan, PlanningInput, Trajectory, plans_from_poses, stack_inputs
 from .map_inputs import POLYLINE_FEATURES, lane_labels, map_polylines
 
 VARIANTS = ("hdmap", "lanes")
@@ -127,7 +127,7 @@ class VariantPlanner(VLAPlanner):
         return self._inner_prompts(inputs) if callable(self._inner_prompts) else super().prompts(inputs)
 
     @torch.no_grad()
-    def plan_batch(self, inputs: Sequence[PlanningInput]) -> list[Trajectory]:
+    def plan_batch(self, inputs: Sequence[PlanningInput]) -> list[Trajectory | InvalidPlan]:
         batch = stack_inputs(inputs)
         device = next(self.decoder.parameters()).device
         feats = self.backbone.encode(images_to_tensor(batch["images"]).to(device), self.prompts(inputs))
@@ -135,7 +135,7 @@ class VariantPlanner(VLAPlanner):
         poses = self.decoder.predict(feats, torch.from_numpy(batch["history"]).to(device),
                                      torch.from_numpy(batch["ego_state"]).to(device),
                                      torch.from_numpy(batch["command"]).to(device))
-        return [Trajectory(p, interval_s=self.decoder.interval_s) for p in poses.detach().float().cpu().numpy()]
+        return plans_from_poses(poses.detach().float().cpu().numpy(), self.decoder.interval_s)
 
 
 # ---------------------------------------------------------------------------------------- side inputs

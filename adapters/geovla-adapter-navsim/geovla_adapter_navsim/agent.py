@@ -21,7 +21,7 @@ from navsim.agents.abstract_agent import AbstractAgent
 from navsim.common.dataclasses import AgentInput, SensorConfig, Trajectory
 from nuplan.planning.simulation.trajectory.trajectory_sampling import TrajectorySampling
 
-from geovla_core import GeovlaError
+from geovla_core import GeovlaError, InvalidPlan
 
 from .conversions import NAVSIM_HISTORY_FRAMES, agent_input_to_planning_input, resample_trajectory, sensor_config_fields
 from .planners import load_saved_planner, saved_planner_name
@@ -60,6 +60,8 @@ class GeovlaAgent(AbstractAgent):
             self.initialize()
         try:
             planned = self._planner.plan(agent_input_to_planning_input(agent_input))
+            if isinstance(planned, InvalidPlan):  # NAVSIM counts a token whose agent raised as failed (invalid)
+                raise GeovlaError(f"invalid plan ({planned.reason})")
             poses = resample_trajectory(planned, self._trajectory_sampling.num_poses,
                                         self._trajectory_sampling.interval_length)
         except GeovlaError as exc:

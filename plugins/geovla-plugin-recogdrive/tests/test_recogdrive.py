@@ -170,3 +170,26 @@ def test_initial_noise_scale_zero_starts_at_the_prior_mean(backbone, dataset):
     assert not torch.equal(plan(0.0, 0), plan(1.0, 0))
     with pytest.raises(ConfigError, match="initial_noise_scale"):
         build_planner({"backbone": backbone, **TINY, "initial_noise_scale": -0.5})
+
+
+def test_a_diverged_sample_is_an_invalid_plan_for_that_sample_only(backbone, dataset):
+    """plan_batch: the diverged sample gets an InvalidPlan (the scorer counts it invalid), the rest of the
+    batch is planned as without it; never an exception for the whole batch, never a pose-0 plan."""
+    from geovla_core import InvalidPlan, Trajectory
+
+    planner = build_planner({"backbone": backbone, **TINY}).eval()
+    inputs = [s[0] for s in dataset[:3]]
+    clean = planner.plan_batch(inputs)
+    encode = planner.backbone.encode
+
+    def diverging(images, prompts):
+        out = encode(images, prompts)
+        out.hidden_states[1] = float("inf")
+        return out
+
+    planner.backbone.encode = diverging
+    plans = planner.plan_batch(inputs)
+    assert isinstance(plans[1], InvalidPlan) and "non-finite" in plans[1].reason
+    for i in (0, 2):
+        assert isinstance(plans[i], Trajectory)
+        np.testing.assert_array_equal(plans[i].poses, clean[i].poses)
