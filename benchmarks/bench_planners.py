@@ -15,7 +15,6 @@ memory-mapped cache, and the cache's size and build time.
 from __future__ import annotations
 
 import argparse
-import copy
 import statistics
 import tempfile
 import time
@@ -23,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from plan_timing import geo_vla_backbone, mean_tokens, time_plans
 
 
 def planning_samples(n: int, seed: int = 0, shape=(64, 128)):
@@ -42,35 +42,6 @@ def planning_samples(n: int, seed: int = 0, shape=(64, 128)):
     return out
 
 
-def time_plans(planners: dict, inputs, calls: int) -> dict[str, list[float]]:
-    times = {name: [] for name in planners}
-    for p in planners.values():  # warm-up
-        p.plan(inputs[0])
-    for i in range(calls):
-        x = inputs[i % len(inputs)]
-        order = list(planners.items()) if i % 2 == 0 else list(planners.items())[::-1]
-        for name, p in order:
-            t0 = time.perf_counter()
-            p.plan(x)
-            times[name].append(time.perf_counter() - t0)
-    return times
-
-
-@torch.no_grad()
-def mean_tokens(planner, inputs) -> float:
-    """Mean number of action tokens a DynVLA planner decodes per input (+1 for the decoding step of <EOA>)."""
-    from geovla_core import images_to_tensor, stack_inputs
-
-    counts = []
-    for x in inputs:
-        b = stack_inputs([x])
-        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts([x]))
-        ids = planner.decoder.generate(feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]),
-                                       torch.from_numpy(b["command"]))
-        counts.append(len(ids[0]))
-    return float(np.mean(counts))
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=40)
@@ -81,19 +52,14 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     from geovla_core import get_registry
-    from geovla_core.recipe.stage1 import pretrain
     from geovla_core.recipe.stage2 import finetune
-    from geovla_core.recipe.synthetic import make_synthetic_geoqa
 
     work = Path(tempfile.mkdtemp(prefix="bench_planners_"))
     base = get_registry("backbone").get("llava")({"tiny": {"seed": 0}})
     print(f"backbone: tiny llava, hidden {base.hidden_size}, "
           f"{sum(p.numel() for p in base.parameters()) / 1e6:.2f} M parameters, {args.threads} thread(s)")
     t0 = time.perf_counter()
-    stage1 = pretrain(copy.deepcopy(base), make_synthetic_geoqa(32, 0), {
-        "max_steps": 5, "device": "cpu", "progress": False, "tensorboard": False, "checkpoint_every": 0,
-        "save_adapter": False, "save_merged": False, "data": {"batch_size": 8, "eval_size": 8}}, work / "stage1")
-    phi_star = stage1.backbone
+    phi_star = geo_vla_backbone(base, 5, work / "stage1")
     print(f"stage 1 (5 steps, LoRA merged): {time.perf_counter() - t0:.1f} s")
 
     data = planning_samples(args.samples)
@@ -108,7 +74,7 @@ def main() -> None:
         baseline = factory({"backbone": base, **size})
         geo = factory({"backbone": phi_star, **size})
         geo.decoder.load_state_dict(baseline.decoder.state_dict())  # same decoder weights and sizes
-        times = time_plans({"baseline": baseline, "geo": geo}, inputs, args.calls)
+        times, _ = time_plans({"baseline": baseline, "geo": geo}, inputs, args.calls)
         b, g = statistics.median(times["baseline"]) * 1e3, statistics.median(times["geo"]) * 1e3
         note = ""
         if name == "dynvla":  # autoregressive: cost follows the number of tokens each one decodes

@@ -16,31 +16,10 @@ import argparse
 import copy
 import statistics
 import tempfile
-import time
 from pathlib import Path
 
 import torch
-
-
-@torch.no_grad()
-def mean_tokens(planner, inputs) -> float:
-    """Mean number of action tokens a DynVLA decoder emits per input (extra tokens of a variant included)."""
-    import dataclasses
-
-    from geovla_core import images_to_tensor, stack_inputs
-
-    counts = []
-    for x in inputs:
-        b = stack_inputs([x])
-        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts([x]))
-        decoder = planner.decoder
-        if hasattr(decoder, "inference_inputs"):  # a variant: its tokens appended as at inference
-            feats = decoder.augment(dataclasses.replace(feats, side=decoder.inference_inputs([x])))[0]
-            decoder = decoder.inner
-        ids = decoder.generate(feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]),
-                               torch.from_numpy(b["command"]))
-        counts.append(len(ids[0]))
-    return float(sum(counts) / len(counts))
+from plan_timing import geo_vla_backbone, mean_tokens, time_plans
 
 
 def main() -> None:
@@ -52,8 +31,6 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     from geovla_core import get_registry
-    from geovla_core.recipe.stage1 import pretrain
-    from geovla_core.recipe.synthetic import make_synthetic_geoqa
     from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
     from geovla_core.scenes.camera import CameraConfig
     from geovla_core.scenes.dataset import SceneDataset
@@ -68,9 +45,7 @@ def main() -> None:
     tiny = {"seed": 0, "image_size": 64, "patch_size": 8, "vision_hidden": 64, "llm_hidden": 96, "layers": 2,
             "vocab_size": 768}
     base = get_registry("backbone").get("llava")({"tiny": tiny})
-    phi_star = pretrain(copy.deepcopy(base), make_synthetic_geoqa(32, 0), {
-        "max_steps": 3, "device": "cpu", "progress": False, "tensorboard": False, "checkpoint_every": 0,
-        "save_adapter": False, "save_merged": False, "data": {"batch_size": 8, "eval_size": 8}}, work / "stage1").backbone
+    phi_star = geo_vla_backbone(base, 3, work / "stage1")
     print(f"backbone: tiny llava (quickstart size), {sum(p.numel() for p in base.parameters()) / 1e6:.2f} M "
           f"parameters; {len(inputs)} scenes of simple_4way; {args.threads} thread(s); median of {args.calls} "
           f"interleaved plan() calls")
@@ -90,18 +65,7 @@ def main() -> None:
                     "Geo-VLA": geo}
         for p in planners.values():
             p.eval()
-            p.plan(inputs[0])  # warm-up
-        times = {k: [] for k in planners}
-        cpu = {k: [] for k in planners}  # this thread's CPU time: far less sensitive to other load than wall time
-        for i in range(args.calls):
-            x = inputs[i % len(inputs)]
-            order = list(planners.items())
-            order = order[i % len(order):] + order[:i % len(order)]  # rotate so load drifts hit all alike
-            for k, p in order:
-                t0, c0 = time.perf_counter(), time.thread_time()
-                p.plan(x)
-                times[k].append(time.perf_counter() - t0)
-                cpu[k].append(time.thread_time() - c0)
+        times, cpu = time_plans(planners, inputs, args.calls)
         ref, ref_cpu = statistics.median(times["baseline"]), statistics.median(cpu["baseline"])
         n_base = sum(q.numel() for q in baseline.decoder.parameters())
         tokens = {k: mean_tokens(p, inputs[: args.calls]) for k, p in planners.items()} if name == "dynvla" else {}
