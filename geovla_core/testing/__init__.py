@@ -2,13 +2,15 @@
 
 Nothing here is used at run time; ``import geovla_core`` does not import it (it needs torch)::
 
-    from geovla_core.testing import TinyBackbone, planning_dataset, registered_backbone_family, torch_threads
+    from geovla_core.testing import TinyBackbone, decoder_inputs, planning_dataset, registered_backbone_family, torch_threads
 
 - :class:`TinyBackbone`: a pure-torch backbone satisfying the :class:`~geovla_core.Backbone` protocol
   (``encode``, ``pool_vision``, ``pool_text``, ``qa_loss``, ``lora_targets``) that saves and loads itself
   in the backbone directory format :mod:`geovla_core.backbones` reads (``geovla_backbone.json`` + safetensors).
 - :func:`planning_dataset`: synthetic ``(PlanningInput, Trajectory)`` pairs whose trajectory a decoder
   can learn from the command and the ego speed (and whose image is tinted by the command).
+- :func:`decoder_inputs`: what a planner's decoder takes for a batch of inputs (the frozen backbone's features,
+  history, ego state, command), for tests that drive a decoder directly.
 - :func:`registered_backbone_family`: registers ``TinyBackbone`` under a family name on the process-wide
   plugin manager for the duration of a ``with`` block (so ``{"backbone": family}`` configs resolve).
 - :func:`torch_threads`: run a block on ``n`` torch threads; tiny models on a small shared machine are
@@ -30,10 +32,10 @@ are in :mod:`geovla_core.testing_fixtures`.
 
 from typing import Any
 
-from .helpers import (TINY_FAMILY, WEIGHTS_FILE, TinyBackbone, planning_dataset, planning_sample,
+from .helpers import (TINY_FAMILY, WEIGHTS_FILE, TinyBackbone, decoder_inputs, planning_dataset, planning_sample,
                       registered_backbone_family, torch_threads)
 
-__all__ = ["PlannerTests", "RLPlannerTests", "TINY_FAMILY", "TinyBackbone", "WEIGHTS_FILE", "planning_dataset", "planning_sample",
+__all__ = ["PlannerTests", "RLPlannerTests", "TINY_FAMILY", "TinyBackbone", "WEIGHTS_FILE", "decoder_inputs", "planning_dataset", "planning_sample",
            "registered_backbone_family", "torch_threads"]
 
 

@@ -18,12 +18,12 @@ from torch import nn
 
 from ..hookspecs import hookimpl
 from ..backbones import BACKBONE_FILE
-from ..planner import BackboneOutput, LoraTargets
+from ..planner import BackboneOutput, LoraTargets, images_to_tensor
 from ..plugins import register_plugin, unregister_plugin
-from ..types import Command, EgoState, PlanningInput, Trajectory
+from ..types import Command, EgoState, PlanningInput, Trajectory, stack_inputs
 
 __all__ = [
-    "TINY_FAMILY", "TinyBackbone", "planning_dataset", "planning_sample", "registered_backbone_family",
+    "TINY_FAMILY", "TinyBackbone", "decoder_inputs", "planning_dataset", "planning_sample", "registered_backbone_family",
     "torch_threads",
 ]
 
@@ -124,6 +124,18 @@ def planning_dataset(n: int = 32, seed: int = 0) -> list[tuple[PlanningInput, Tr
     """``n`` :func:`planning_sample` pairs drawn from ``numpy.random.default_rng(seed)``."""
     rng = np.random.default_rng(seed)
     return [planning_sample(rng) for _ in range(n)]
+
+
+@torch.no_grad()
+def decoder_inputs(planner: Any, samples: Sequence[PlanningInput | tuple[PlanningInput, Trajectory]]
+                   ) -> tuple[BackboneOutput, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """What ``planner.decoder`` takes for ``samples`` (planning inputs, or the ``(input, target)`` pairs of
+    :func:`planning_dataset`): the backbone's features of the images and prompts (no gradient), then the
+    history, ego state and command tensors."""
+    inputs = [s if isinstance(s, PlanningInput) else s[0] for s in samples]
+    b = stack_inputs(inputs)
+    feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts(inputs))
+    return feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]), torch.from_numpy(b["command"])
 
 
 @contextmanager

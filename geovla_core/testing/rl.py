@@ -21,9 +21,7 @@ import numpy as np
 import pytest
 import torch
 
-from ..planner import images_to_tensor
-from ..types import stack_inputs
-from .helpers import TinyBackbone
+from .helpers import TinyBackbone, decoder_inputs
 
 __all__ = ["RLPlannerTests"]
 
@@ -63,13 +61,9 @@ class RLPlannerTests:
         return ds, [s.token for s in scoring], PDMSReward(scoring)
 
     def _sampled_pdms(self, planner, ds, tokens, reward, group: int = 16, seed: int = 123) -> float:
-        inputs = [ds[i].input for i in range(len(ds))]
-        b = stack_inputs(inputs)
-        with torch.no_grad():
-            feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts(inputs))
+        x = decoder_inputs(planner, [ds[i].input for i in range(len(ds))])
         torch.manual_seed(seed)
-        poses, _ = planner.decoder.rl_sample(feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]),
-                                             torch.from_numpy(b["command"]), group=group, **self.sample)
+        poses, _ = planner.decoder.rl_sample(*x, group=group, **self.sample)
         return float(reward([t for t in tokens for _ in range(group)], poses.numpy()).mean())
 
     @pytest.mark.slow

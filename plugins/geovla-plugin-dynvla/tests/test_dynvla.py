@@ -6,19 +6,16 @@ import torch
 from geovla_plugin_dynvla import DynVLAConfig, DynVLAPlanner, FASTActionTokenizer, build_planner, synthetic_trajectories
 from geovla_plugin_dynvla import plugin as dynvla_plugin
 
-from geovla_core import ConfigError, Trajectory, check_planner, get_registry, images_to_tensor, stack_inputs
+from geovla_core import ConfigError, Trajectory, check_planner, get_registry
 from geovla_core.plugins import GeovlaPluginManager
+from geovla_core.testing import decoder_inputs
 
 TINY = dict(d_model=64, num_layers=2, num_heads=4, ffn_dim=128, vocab_size=700, max_coefficient=300)
 
 
 def batch(planner, samples):
-    inputs = [s[0] for s in samples]
-    b = stack_inputs(inputs)
-    with torch.no_grad():
-        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts(inputs))
     target = torch.from_numpy(np.stack([s[1].poses for s in samples])).float()
-    return feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]), torch.from_numpy(b["command"]), target
+    return (*decoder_inputs(planner, samples), target)
 
 
 def test_fast_tokenizer_reconstruction_error_is_small_and_compresses():

@@ -9,18 +9,10 @@ import torch
 from geovla_plugin_dynvla import DynVLAConfig, FASTActionTokenizer, build_planner, synthetic_trajectories
 from geovla_plugin_dynvla.processing_dynvla import fit_quantiles, pose_deltas
 
-from geovla_core import images_to_tensor, stack_inputs
 from geovla_core.recipe.stage2 import finetune
+from geovla_core.testing import decoder_inputs
 
 TINY = dict(d_model=64, num_layers=2, num_heads=4, ffn_dim=128, vocab_size=700, max_coefficient=300)
-
-
-def _inputs(planner, samples):
-    inputs = [s[0] for s in samples]
-    b = stack_inputs(inputs)
-    with torch.no_grad():
-        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts(inputs))
-    return feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]), torch.from_numpy(b["command"])
 
 
 def test_quantile_normalisation_round_trip_on_the_training_data():
@@ -85,9 +77,9 @@ def test_eoa_ends_decoding_and_trailing_coefficients_are_zero(backbone, dataset)
         dec.tokenizer.to_coefficients(smooth)), atol=1e-12)
     with torch.no_grad():
         dec.lm_bias[dec.eoa_id] = 1e4  # a decoder that ends at once
-    tokens = dec.decode_tokens(*_inputs(planner, dataset[:3]))
+    tokens = dec.decode_tokens(*decoder_inputs(planner, dataset[:3]))
     assert tokens.shape == (3, 1) and (tokens == dec.eoa_id).all()
-    poses = dec.predict(*_inputs(planner, dataset[:3]))
+    poses = dec.predict(*decoder_inputs(planner, dataset[:3]))
     np.testing.assert_allclose(poses.numpy(), dec.tokenizer.from_coefficients(np.zeros((3, 24))), atol=1e-5)
 
 
@@ -100,7 +92,7 @@ def test_original_preset_flags_and_swiglu(backbone, dataset):
     ffn = dec.layers[0].ffn
     assert ffn.gate.weight.shape == (128, 64) and ffn.up.weight.shape == (128, 64) and ffn.down.weight.shape == (64, 128)
     assert dec.prefix_len == 3 and isinstance(dec.norm, torch.nn.RMSNorm)
-    assert dec.predict(*_inputs(planner, dataset[:2])).shape == (2, 8, 3)
+    assert dec.predict(*decoder_inputs(planner, dataset[:2])).shape == (2, 8, 3)
     assert build_planner({"backbone": backbone, **TINY}).decoder.prefix_len == 5
 
 
@@ -110,7 +102,7 @@ def test_kv_cached_decoding_gives_the_same_tokens(backbone, dataset, ffn_type):
     planner = build_planner({"backbone": backbone, **TINY, "ffn_type": ffn_type})
     with torch.no_grad():
         planner.decoder.token_emb.weight.normal_(0, 0.5)  # a decoder that writes long, varied sequences
-    inputs = _inputs(planner, dataset[:8])
+    inputs = decoder_inputs(planner, dataset[:8])
     cached = planner.decoder.decode_tokens(*inputs, use_cache=True)
     full = planner.decoder.decode_tokens(*inputs, use_cache=False)
     assert cached.shape[1] > 3 and torch.equal(cached, full)
@@ -120,7 +112,7 @@ def test_rl_samples_and_their_log_probabilities(backbone, dataset):
     torch.manual_seed(0)
     planner = build_planner({"backbone": backbone, **TINY})
     dec = planner.decoder
-    inputs = _inputs(planner, dataset[:2])
+    inputs = decoder_inputs(planner, dataset[:2])
     poses, tokens = dec.rl_sample(*inputs, group=4)
     assert poses.shape == (8, 8, 3) and torch.isfinite(poses).all() and tokens.shape[0] == 8
     logp = dec.rl_log_prob(*inputs, tokens)

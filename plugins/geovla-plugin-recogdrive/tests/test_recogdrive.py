@@ -14,19 +14,16 @@ from geovla_plugin_recogdrive import (
 )
 from geovla_plugin_recogdrive import plugin as recogdrive_plugin
 
-from geovla_core import BackboneOutput, ConfigError, check_planner, get_registry, images_to_tensor, stack_inputs
+from geovla_core import BackboneOutput, ConfigError, check_planner, get_registry
 from geovla_core.plugins import GeovlaPluginManager
+from geovla_core.testing import decoder_inputs
 
 TINY = dict(d_model=64, num_layers=4, num_heads=4)
 
 
 def batch(planner, samples):
-    inputs = [s[0] for s in samples]
-    b = stack_inputs(inputs)
-    with torch.no_grad():
-        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts(inputs))
     target = torch.from_numpy(np.stack([s[1].poses for s in samples])).float()
-    return feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]), torch.from_numpy(b["command"]), target
+    return (*decoder_inputs(planner, samples), target)
 
 
 def test_cosine_schedule_and_ddim_timesteps():

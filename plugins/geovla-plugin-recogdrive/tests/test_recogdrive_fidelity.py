@@ -17,18 +17,11 @@ from geovla_plugin_recogdrive import (
 )
 from geovla_plugin_recogdrive.modeling_recogdrive import DiTBlock, rope
 
-from geovla_core import Command, EgoState, images_to_tensor, stack_inputs
+from geovla_core import Command, EgoState
 from geovla_core.recipe.config import OptimSettings
+from geovla_core.testing import decoder_inputs
 
 TINY = dict(d_model=64, num_layers=4, num_heads=4)
-
-
-def _inputs(planner, samples):
-    inputs = [s[0] for s in samples]
-    b = stack_inputs(inputs)
-    with torch.no_grad():
-        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts(inputs))
-    return feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]), torch.from_numpy(b["command"])
 
 
 def test_swiglu_hidden_width_is_dim_with_biases_and_qk_norm_is_per_head():
@@ -55,7 +48,7 @@ def test_cv_anchor_flag_changes_the_action_embedding(backbone, dataset):
     on = build_planner({"backbone": backbone, **TINY})
     off = build_planner({"backbone": backbone, **TINY, "cv_anchor": False})
     assert on.decoder.action_embed.in_features == 6 and off.decoder.action_embed.in_features == 3
-    out = off.decoder.predict(*_inputs(off, dataset[:2]))
+    out = off.decoder.predict(*decoder_inputs(off, dataset[:2]))
     assert out.shape == (2, 8, 3) and torch.isfinite(out).all()
 
 
@@ -134,7 +127,7 @@ def test_stochastic_sampler_draws_fresh_noise_per_call_and_is_seedable(backbone,
     planner = build_planner({"backbone": backbone, **TINY, "sampler": "stochastic"})
     for p in planner.decoder.parameters():
         torch.nn.init.normal_(p, 0, 0.1)
-    inputs = _inputs(planner, dataset[:3])
+    inputs = decoder_inputs(planner, dataset[:3])
     torch.manual_seed(5)
     a, b = planner.decoder.predict(*inputs), planner.decoder.predict(*inputs)
     torch.manual_seed(5)
@@ -147,7 +140,7 @@ def test_rl_chain_log_probs_and_step_weights(backbone, dataset):
     torch.manual_seed(0)
     planner = build_planner({"backbone": backbone, **TINY})
     dec = planner.decoder
-    inputs = _inputs(planner, dataset[:2])
+    inputs = decoder_inputs(planner, dataset[:2])
     poses, chains = dec.rl_sample(*inputs, group=3)
     assert poses.shape == (6, 8, 3) and chains.shape == (6, 6, 8, 3) and chains[:, -1].abs().max() <= 1.0
     logp = dec.rl_log_prob(*inputs, chains)
