@@ -48,7 +48,7 @@ class DynVLAConfig(DecoderConfig):
     # symbols in the prefix
     cv_prefix: bool = True
     # DynVLA's dynamics tokens: <BOD> (4 ego + 4 env codes) x transitions <EOD> before <BOA> (0 = none); the
-    # tokenizer (separate ego/env VQ codebooks over bird's-eye occupancy frames 1 s apart) is fitted by stage 2
+    # tokenizer (modeling_dynamics: separate ego/env VQ codebooks over camera frames 1 s apart) is fitted by stage 2
     dynamics_transitions: int = 0
     dynamics_codes: int = 64
     dynamics_queries: int = 4

@@ -25,7 +25,7 @@ from torch.nn import functional as F
 from geovla_core import BackboneOutput, ValidationError
 
 from .configuration_dynvla import DynVLAConfig
-from .processing_dynvla import FASTActionTokenizer
+from .processing_dynvla import FASTActionTokenizer, cot_sequence
 
 #: special tokens after the action vocabulary, in this order
 SPECIALS = ("<PAD>", "<BOA>", "<EOA>", "<BOD>", "<EOD>")
@@ -107,6 +107,16 @@ class DecoderLayer(nn.Module):
         return x + self.ffn(self.norm3(x))
 
 
+def _scenes_of(dataset):
+    """The scenes behind stage 2's samples (a SceneDataset, or samples with a ``.scene``), one at a time."""
+    for i in range(len(dataset)):
+        scene = dataset.scene(i, load_image=False) if hasattr(dataset, "scene") else getattr(dataset[i], "scene", None)
+        if scene is None:
+            raise ValidationError(f"dynvla with dynamics tokens needs scene samples (a SceneDataset): item {i} "
+                                  f"has no .scene with agent tracks and the expert future")
+        yield scene
+
+
 class DynVLADecoder(nn.Module):
     """``ActionDecoder`` over FAST tokens. ``feature_dim`` is the backbone's ``hidden_size`` (d_h).
 
@@ -182,28 +192,20 @@ class DynVLADecoder(nn.Module):
         if not self.n_dyn:
             return None
         from .modeling_dynamics import fit_dynamics_tokenizer
-        from .processing_dynamics import dynamics_frames, ego_actions
+        from .processing_dynamics import dynamics_targets
 
-        seconds = tuple(float(s) for s in range(self.config.dynamics_transitions + 1))
-        frames, actions = [], []
-        for i in range(len(dataset)):
-            scene = dataset.scene(i, load_image=False) if hasattr(dataset, "scene") else getattr(dataset[i], "scene", None)
-            if scene is None:
-                raise ValidationError(f"dynvla with dynamics tokens needs scene samples (a SceneDataset): item {i} "
-                                      f"has no .scene with agent tracks and the expert future")
-            frames.append(dynamics_frames(scene, seconds, self.dynamics_tokenizer.config.frame_size))
-            actions.append(ego_actions(scene, seconds))
-        frames_t = torch.from_numpy(np.stack(frames))
-        actions_t = torch.from_numpy(np.stack(actions)).float()
-        tok = self.dynamics_tokenizer
+        tok, device = self.dynamics_tokenizer, self.lm_bias.device
+        data = dynamics_targets(_scenes_of(dataset), tuple(float(s) for s in range(self.config.dynamics_transitions + 1)),
+                                tok.config.image_size, tok.config.bev_size)
+        data = {k: torch.from_numpy(v).to(device) for k, v in data.items()}
         if not self.config.dynamics_fitted:
             tok.requires_grad_(True)
             with torch.enable_grad():
-                fit_dynamics_tokenizer(tok, frames_t.to(self.lm_bias.device), actions_t.to(self.lm_bias.device),
+                fit_dynamics_tokenizer(tok, data["images"], data["bev"], data["actions"],
                                        steps=self.config.dynamics_fit_steps, seed=self.config.seed)
             self.config.dynamics_fitted = True
         tok.requires_grad_(False).eval()  # fixed from here on (stage 2 set every decoder parameter trainable)
-        return {"dynamics": self.dynamics_ids(tok.encode(frames_t.to(self.lm_bias.device)))}
+        return {"dynamics": self.dynamics_ids(tok.encode(data["images"]))}
 
     def dynamics_ids(self, codes: torch.Tensor) -> torch.Tensor:
         """Tokenizer code ids ``(B, n_dyn)`` (per transition: q ego, then q env) -> vocabulary ids."""
@@ -302,10 +304,8 @@ class DynVLADecoder(nn.Module):
             raise ValidationError(f"dynvla with dynamics tokens: loss needs dynamics targets (B, {self.n_dyn}) "
                                   f"(stage 2 gets them from fit_to_dataset), got "
                                   f"{None if dynamics is None else tuple(dynamics.shape)}")
-        b = labels.shape[0]
-        specials = torch.tensor([self.eod_id, self.boa_id], device=labels.device).expand(b, -1)
-        full = torch.cat([dynamics.to(labels.device), specials, labels], 1)
-        inputs = torch.cat([torch.full_like(labels[:, :1], self.bod_id), full[:, :-1]], 1)
+        seq = cot_sequence(labels, dynamics, bod=self.bod_id, eod=self.eod_id, boa=self.boa_id)
+        inputs, full = seq[:, :-1], seq[:, 1:]
         logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)[:, self.prefix_len:]
         ce = F.cross_entropy(logits.transpose(1, 2), full, ignore_index=self.pad_id, reduction="none")
         k = self.n_dyn + 2

@@ -1,69 +1,106 @@
-"""Training targets of DynVLA's dynamics tokens: bird's-eye occupancy frames and the ego action between them.
+"""Training data of DynVLA's dynamics tokens: front-camera frames, bird's-eye maps and the ego action between them.
 
-``dynamics_frames(scene)`` rasterises, in the ego frame of the scene's current pose, the other agents'
-boxes (channel 0) and the ego vehicle's box (channel 1) at ``seconds`` after now (default 0, 1, 2 s: two
-transitions, as DynVLA's 2 x (4 ego + 4 environment) tokens), from the scene's agent tracks (0-5 s) and the
-expert future. ``ego_actions(scene)`` is the ego displacement (dx, dy, dheading) of each transition in the
-frame of its first pose: the ground truth that regularises the ego codebook. Future frames are training
-targets only; at inference the planner sees the camera, history, ego state and command.
+DynVLA's dynamics tokenizer reads adjacent image observations ``(I_t, I_t+1)`` and reconstructs the future
+image and bird's-eye map conditioned on the current ones. geovla renders every frame from what a scene
+stores, with the core's front-camera renderer (:func:`geovla_core.scenes.render.render_front`):
+
+- :func:`front_frame` ``(scene, s)``: the front view ``s`` seconds from the scene time, the ego at its pose
+  then (history for ``s <= 0``, the expert future for ``s > 0``) and the agents' boxes then (the 0-5 s agent
+  tracks, or ``Scene.past_agents`` for the past: ``s = -1`` is DynVLA's earlier frame);
+- :func:`bev_frame` ``(scene, s)``: a ``(2, S, S)`` bird's-eye map in the ego frame of that time, channel 0
+  the drivable area of the map, channel 1 the agents' boxes (x forward -8..40 m, y left -24..24 m);
+- :func:`ego_actions`: the ego displacement ``(dx, dy, dheading)`` of each transition, in the frame of its
+  first pose (the ground truth that regularises the ego codebook).
+
+Frames after the scene time are training targets only; planning reads none of them (the planner's input is
+the camera image, history, ego state and command).
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
+from typing import Iterable, Sequence
+
 import numpy as np
 
 from geovla_core import ValidationError
-from geovla_core.scenes.frames import EGO_FRONT_LENGTH, EGO_REAR_LENGTH, EGO_WIDTH, world_to_ego_poses
+from geovla_core.scenes.camera import Camera, CameraConfig
+from geovla_core.scenes.frames import world_to_ego_poses
+from geovla_core.scenes.layers import map_layers
+from geovla_core.scenes.render import Boxes, render_front
 
-#: the grid: x (forward) from -8 m to 40 m, y (left) from -24 m to 24 m
+#: the bird's-eye grid: x (forward) from -8 m to 40 m, y (left) from -24 m to 24 m
 GRID_X, GRID_Y = (-8.0, 40.0), (-24.0, 24.0)
+#: DynVLA's two transitions 1 s apart: frames at 0, 1 and 2 s
+DEFAULT_SECONDS = (0.0, 1.0, 2.0)
 
 
-def _raster(boxes: np.ndarray, size: int) -> np.ndarray:
-    """Occupancy ``(size, size)`` of boxes ``(M, 5)`` = (cx, cy, heading, length, width) in the ego frame."""
+@lru_cache(maxsize=8)
+def _camera(height: int, width: int) -> Camera:
+    return Camera(CameraConfig(height=height, width=width))  # the ground grid is computed once per size
+
+
+@lru_cache(maxsize=4)
+def _grid(size: int) -> np.ndarray:
+    """Cell centres ``(size * size, 2)`` of the bird's-eye grid in the ego frame (rows: x, columns: y)."""
     xs = GRID_X[0] + (np.arange(size) + 0.5) * (GRID_X[1] - GRID_X[0]) / size
     ys = GRID_Y[0] + (np.arange(size) + 0.5) * (GRID_Y[1] - GRID_Y[0]) / size
-    px, py = np.meshgrid(xs, ys, indexing="ij")  # rows: x, columns: y
-    out = np.zeros((size, size), dtype=np.float32)
-    for cx, cy, h, length, width in boxes:
-        dx, dy = px - cx, py - cy
+    px, py = np.meshgrid(xs, ys, indexing="ij")
+    return np.column_stack([px.ravel(), py.ravel()])
+
+
+def _local_agents(scene, seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Ego world pose and the agents ``(poses (M, 3), sizes (M, 2), types)`` in that ego's frame at ``seconds``."""
+    ego = scene.ego_pose_at(seconds)
+    poses, sizes, types = scene.agents_at(seconds)
+    return ego, world_to_ego_poses(poses, ego).reshape(-1, 3), sizes, types
+
+
+def front_frame(scene, seconds: float, size: tuple[int, int] = (32, 64)) -> np.ndarray:
+    """The ``(H, W, 3)`` uint8 front-camera frame ``seconds`` from the scene time (``size`` = (H, W))."""
+    ego, local, sizes, types = _local_agents(scene, seconds)
+    boxes = Boxes.from_agents(local[:, :2], local[:, 2], sizes[:, 0], sizes[:, 1], types) if len(types) else None
+    return render_front(scene.load_map(), ego, boxes, _camera(int(size[0]), int(size[1])))
+
+
+def past_front_frame(scene, size: tuple[int, int] = (32, 64)) -> np.ndarray:
+    """DynVLA's earlier input frame: the front camera 1 s before the scene time (needs ``Scene.past_agents``)."""
+    return front_frame(scene, -1.0, size)
+
+
+def bev_frame(scene, seconds: float, size: int = 32) -> np.ndarray:
+    """``(2, size, size)`` float32: drivable area and agent boxes in the ego frame at ``seconds``."""
+    ego, local, sizes, _ = _local_agents(scene, seconds)
+    g = _grid(size)
+    out = np.zeros((2, size * size), dtype=np.float32)
+    c, s = np.cos(ego[2]), np.sin(ego[2])
+    world = np.column_stack([ego[0] + c * g[:, 0] - s * g[:, 1], ego[1] + s * g[:, 0] + c * g[:, 1]])
+    out[0] = map_layers(scene.load_map()).drivable.contains(world)
+    for (cx, cy, h), (length, width) in zip(local, sizes):
+        dx, dy = g[:, 0] - cx, g[:, 1] - cy
         lon = dx * np.cos(h) + dy * np.sin(h)
         lat = -dx * np.sin(h) + dy * np.cos(h)
-        out[(np.abs(lon) <= length / 2) & (np.abs(lat) <= width / 2)] = 1.0
-    return out
+        out[1, (np.abs(lon) <= length / 2) & (np.abs(lat) <= width / 2)] = 1.0
+    return out.reshape(2, size, size)
 
 
-def _ego_pose_at(scene, seconds: float) -> np.ndarray:
-    """Ego rear-axle pose in the current ego frame ``seconds`` from now (the expert future; 0 = origin)."""
-    if seconds == 0:
-        return np.zeros(3)
-    k = int(round(seconds / scene.expert.interval_s)) - 1
-    if not 0 <= k < scene.expert.num_poses:
-        raise ValidationError(f"scene {scene.token}: no expert pose {seconds} s ahead")
-    return np.asarray(scene.expert.poses[k], dtype=np.float64)
-
-
-def dynamics_frames(scene, seconds: tuple[float, ...] = (0.0, 1.0, 2.0), size: int = 32) -> np.ndarray:
-    """``(len(seconds), 2, size, size)`` occupancy frames (agents, ego) in the current ego frame."""
-    tracks = scene.agents
-    frames = np.zeros((len(seconds), 2, size, size), dtype=np.float32)
-    centre = (EGO_FRONT_LENGTH - EGO_REAR_LENGTH) / 2  # rear axle -> box centre
-    for f, s in enumerate(seconds):
-        i = int(round(s / tracks.interval_s))
-        if tracks.num_agents:
-            if i >= tracks.num_frames:
-                raise ValidationError(f"scene {scene.token}: agent tracks end before {s} s")
-            poses = world_to_ego_poses(tracks.poses[i], scene.ego_pose)
-            keep = tracks.valid[i]
-            boxes = np.column_stack([poses[keep], tracks.sizes[keep]])
-            frames[f, 0] = _raster(boxes, size)
-        ego = _ego_pose_at(scene, s)
-        c = ego[:2] + centre * np.array([np.cos(ego[2]), np.sin(ego[2])])
-        frames[f, 1] = _raster(np.array([[c[0], c[1], ego[2], EGO_FRONT_LENGTH + EGO_REAR_LENGTH, EGO_WIDTH]]), size)
-    return frames
-
-
-def ego_actions(scene, seconds: tuple[float, ...] = (0.0, 1.0, 2.0)) -> np.ndarray:
+def ego_actions(scene, seconds: Sequence[float] = DEFAULT_SECONDS) -> np.ndarray:
     """``(len(seconds) - 1, 3)`` ego displacement of each transition, in the frame of its first pose."""
-    poses = np.stack([_ego_pose_at(scene, s) for s in seconds])
+    poses = np.stack([scene.ego_pose_at(s) for s in seconds])
     return np.stack([world_to_ego_poses(poses[k + 1][None], poses[k])[0] for k in range(len(seconds) - 1)])
+
+
+def dynamics_targets(scenes: Iterable, seconds: Sequence[float] = DEFAULT_SECONDS, image_size: tuple[int, int] = (32, 64),
+                     bev_size: int = 32) -> dict[str, np.ndarray]:
+    """The tokenizer's training data for ``scenes``: ``images`` ``(N, T + 1, 3, H, W)`` float32 in [0, 1],
+    ``bev`` ``(N, T + 1, 2, S, S)`` and ``actions`` ``(N, T, 3)`` (T = ``len(seconds) - 1`` transitions)."""
+    images, bev, actions = [], [], []
+    for scene in scenes:
+        try:
+            images.append(np.stack([front_frame(scene, s, image_size) for s in seconds]))
+            bev.append(np.stack([bev_frame(scene, s, bev_size) for s in seconds]))
+            actions.append(ego_actions(scene, seconds))
+        except ValidationError as exc:
+            raise ValidationError(f"dynvla dynamics targets: {exc}") from None
+    return {"images": np.stack(images).transpose(0, 1, 4, 2, 3).astype(np.float32) / 255.0,
+            "bev": np.stack(bev), "actions": np.stack(actions).astype(np.float32)}

@@ -194,6 +194,23 @@ class FASTActionTokenizer:
         return cls(config, Tokenizer.from_file(str(path)))
 
 
+def cot_sequence(actions, dynamics=None, *, bod: int, eod: int, boa: int):
+    """DynVLA's token layout, ``<BOD> d_1 .. d_n <EOD> <BOA> a_1 .. a_L <EOA>`` (``(B, n + 3 + L + 1)``; without
+    ``dynamics``: ``<BOA> a_1 .. a_L <EOA>``). ``actions`` ``(B, L + 1)`` are the action ids already ending in
+    ``<EOA>`` (then padding), ``dynamics`` ``(B, n)`` the dynamics code ids. Teacher forcing reads
+    ``seq[:, :-1]`` and predicts ``seq[:, 1:]``. Torch tensors in, a torch tensor out."""
+    import torch
+
+    b = actions.shape[0]
+
+    def col(i: int):
+        return torch.full((b, 1), i, dtype=actions.dtype, device=actions.device)
+
+    if dynamics is None:
+        return torch.cat([col(boa), actions], 1)
+    return torch.cat([col(bod), dynamics.to(actions.device, actions.dtype), col(eod), col(boa), actions], 1)
+
+
 def synthetic_trajectories(config: DynVLAConfig, count: int | None = None, seed: int | None = None) -> np.ndarray:
     """Seeded unicycle roll-outs ``(count, n, 3)``: speed 0-16 m/s, accel N(0, 1), yaw rate N(0, 0.15) rad/s."""
     rng = np.random.default_rng(config.seed if seed is None else seed)
