@@ -9,6 +9,7 @@ Public API (what plugins may import)::
     from geovla_core import lazy_factory                       # register a factory without importing it
     from geovla_core import saving     # a planner's local on-disk format (save_planner, read_planner, ...)
     from geovla_core import resolve_backbone                   # a config's 'backbone' entry to an object
+    from geovla_core import LanguageModelBackbone, require_lm_decoding  # optional: the LLM decodes (VLM decoding)
     from geovla_core.io import safe_load, stand_ins, NUMPY_GLOBALS  # allow-listed reading of foreign pickles
 
 Names that need torch (the planner contract, the planner base class, the on-disk format in
@@ -38,12 +39,12 @@ from .version import API_VERSION, __version__
 
 __all__ = [
     "API_VERSION", "ActionDecoder", "Backbone", "BackboneOutput", "Command", "ConfigError", "DatasetError",
-    "DecoderConfig", "EgoState", "GeovlaError", "InvalidPlan", "LoraTargets", "MapError", "NavsimPromptBuilder", "Planner",
+    "DecoderConfig", "EgoState", "GeovlaError", "InvalidPlan", "LanguageModelBackbone", "LoraTargets", "MapError", "NavsimPromptBuilder", "Planner",
     "PlanningInput", "PluginError", "PretrainedPlanner", "PromptBuilder", "RegistrationError", "Trajectory",
     "TrajectoryError", "UnknownNameError", "VLAPlanner", "ValidationError", "__version__", "apply",
     "check_planner", "get_plugin_manager", "get_registry", "hookimpl", "images_to_tensor", "lazy_factory",
-    "load_decoder_state", "plans_from_poses", "read_planner", "register_plugin", "resolve_backbone", "save_planner",
-    "saved_planner_backbone", "stack_inputs", "unregister_plugin",
+    "load_decoder_state", "plans_from_poses", "read_planner", "register_plugin", "require_lm_decoding",
+    "resolve_backbone", "save_planner", "saved_planner_backbone", "stack_inputs", "unregister_plugin",
 ]
 
 
@@ -53,6 +54,7 @@ _PLANNER_NAMES = {
 }
 _SAVING_NAMES = {"load_decoder_state", "plans_from_poses", "read_planner", "save_planner", "saved_planner_backbone"}
 _PRETRAINED_NAMES = {"DecoderConfig", "PretrainedPlanner"}
+_BACKBONE_NAMES = {"LanguageModelBackbone", "require_lm_decoding", "resolve_backbone"}
 
 
 def __getattr__(name: str) -> Any:
@@ -60,7 +62,7 @@ def __getattr__(name: str) -> Any:
         from . import planner
 
         return getattr(planner, name)
-    if name in _SAVING_NAMES or name in _PRETRAINED_NAMES or name == "resolve_backbone":
+    if name in _SAVING_NAMES or name in _PRETRAINED_NAMES or name in _BACKBONE_NAMES:
         from importlib import import_module
 
         module = "saving" if name in _SAVING_NAMES else "pretrained" if name in _PRETRAINED_NAMES else "backbones"

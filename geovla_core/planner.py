@@ -35,6 +35,9 @@ class BackboneOutput:
     attention_mask: torch.Tensor  # (B, K), 1 where the token is real
     # per-sample inputs of a decoder-side option (geovla_core.variants), else None; backbones leave it unset
     side: dict[str, torch.Tensor] | None = None
+    # the prompt's LLM input sequence (B, K, d_h), from backbones offering LM decoding
+    # (geovla_core.backbones.LanguageModelBackbone), else None; a decoder that decodes with the VLM reads it
+    lm_inputs: torch.Tensor | None = None
 
     def mean_pool(self) -> torch.Tensor:
         """Mean over valid tokens: ``(B, d_h)``."""

@@ -56,6 +56,10 @@ class HFBackbone(nn.Module):
     image_token: ClassVar[str] = "<image>"  # the token repeated once per image feature
     vision_root: ClassVar[str] = ""  # module (relative to the HF model) holding the vision blocks
     llm_root: ClassVar[str] = "model.language_model.layers"
+    # the optional LLM-decoding capability (geovla_core.backbones.LanguageModelBackbone): its LLM continues
+    # the prompt with 1-D RoPE positions; a family whose positions are not (M-RoPE) sets False and says why
+    lm_decoding: ClassVar[bool] = True
+    lm_decoding_reason: ClassVar[str | None] = None
 
     def __init__(self, model: nn.Module, tokenizer: Any, image: ImageSpec, *, hidden_layer: int = -1,
                  add_generation_prompt: bool = True, vision_pool: str = "mean",
@@ -190,8 +194,48 @@ class HFBackbone(nn.Module):
         """F = Phi(I, P) for a batch: the chosen layer's hidden states over image and prompt tokens."""
         self._check_batch(images, prompts, "prompts")
         input_ids, mask, _ = self._batch(prompts, None, self.add_generation_prompt)
-        out = self._run(images, input_ids, mask, all_layers=self.hidden_layer != -1)
-        return BackboneOutput(hidden_states=self._select(out), attention_mask=mask)
+        seen: dict[str, torch.Tensor] = {}
+
+        def keep_inputs(module: nn.Module, args: tuple, kwargs: dict) -> None:  # the LLM's input sequence
+            seen["inputs_embeds"] = kwargs.get("inputs_embeds")
+
+        hook = self._lm().register_forward_pre_hook(keep_inputs, with_kwargs=True) if self.lm_decoding else None
+        try:
+            out = self._run(images, input_ids, mask, all_layers=self.hidden_layer != -1)
+        finally:
+            if hook is not None:
+                hook.remove()
+        return BackboneOutput(hidden_states=self._select(out), attention_mask=mask, lm_inputs=seen.get("inputs_embeds"))
+
+    # ------------------------------------------------------------------ optional: the LLM decodes
+    def _lm(self) -> nn.Module:
+        return self.model.model.language_model
+
+    @property
+    def lm_vocab_size(self) -> int:
+        return int(self.lm_input_embeddings().weight.shape[0])
+
+    def lm_input_embeddings(self) -> nn.Module:
+        """The LLM's input embedding table."""
+        return self.model.get_input_embeddings()
+
+    def lm_output_embeddings(self) -> nn.Module:
+        """The LLM's head (hidden states after the final norm -> vocabulary logits)."""
+        return self.model.get_output_embeddings()
+
+    def lm_forward(self, inputs_embeds: torch.Tensor, attention_mask: torch.Tensor, position_ids: torch.Tensor,
+                   past_key_values: Any = None, use_cache: bool = False) -> tuple[torch.Tensor, Any]:
+        """The LLM's layers on ``inputs_embeds`` (continuing a cached prefix when ``past_key_values`` is given);
+        ``(hidden states after the final norm, key/value cache or None)``."""
+        if not self.lm_decoding:
+            raise ValidationError(f"{self.family}: the LLM cannot continue the prompt ({self.lm_decoding_reason})")
+        lm = self._lm()
+        out = lm(inputs_embeds=inputs_embeds.to(self.dtype), attention_mask=attention_mask, position_ids=position_ids,
+                 use_cache=use_cache, **{_cache_argument(lm): past_key_values})
+        if not use_cache:
+            return out.last_hidden_state, None
+        cache = getattr(out, "cache", None)
+        return out.last_hidden_state, getattr(out, "past_key_values", None) if cache is None else cache
 
     def pool_vision(self, images: torch.Tensor) -> torch.Tensor:
         """Pool(E_v(I)): mean of the vision encoder's output tokens (all valid: images have a fixed size),
@@ -319,6 +363,13 @@ class HFBackbone(nn.Module):
         kwargs.update(options)
         backbone = cls(model, tokenizer, image, **kwargs)
         return backbone.to(device) if device else backbone
+
+
+def _cache_argument(lm: nn.Module) -> str:
+    """The name a ``transformers`` LLM's forward gives its key/value cache (``cache`` since v5, else ``past_key_values``)."""
+    import inspect
+
+    return "cache" if "cache" in inspect.signature(lm.forward).parameters else "past_key_values"
 
 
 BACKBONE_OPTIONS = ("hidden_layer", "add_generation_prompt", "vision_pool", "pool_grid")

@@ -72,6 +72,8 @@ class Qwen2VLBackbone(HFBackbone):
     placeholder = "<|image_pad|>"
     image_token = "<|image_pad|>"
     vision_root = "model.visual.blocks"
+    lm_decoding = False
+    lm_decoding_reason = "its M-RoPE gives continuation tokens 3-D positions, which lm_forward does not build"
 
     def _vcfg(self) -> Any:
         return self.model.config.vision_config

@@ -160,3 +160,36 @@ def test_grid_pooling_bad_settings_are_clear_errors(backbone):
     fine = type(backbone)(backbone.model, backbone.tokenizer, backbone.image_spec, vision_pool="grid", pool_grid=64)
     with pytest.raises(ValidationError, match="finer than"):
         fine.pool_vision(_images())
+
+
+def test_optional_lm_decoding_capability(backbone):
+    """The LLM continues the prompt from encode()'s lm_inputs: the prompt alone reproduces F (last layer), and
+    continuing with a key/value cache gives the hidden states of one full forward. A family without the
+    capability (M-RoPE) is refused in one line naming it and the option."""
+    from geovla_core import ConfigError, LanguageModelBackbone, require_lm_decoding
+
+    if not backbone.lm_decoding:
+        with pytest.raises(ConfigError, match=f"option 'decode_with_backbone'.*backbone '{backbone.family}'") as err:
+            require_lm_decoding(backbone, "decode_with_backbone", "dynvla")
+        assert "\n" not in str(err.value)
+        return
+    assert isinstance(require_lm_decoding(backbone, "decode_with_backbone", "dynvla"), LanguageModelBackbone)
+    with torch.no_grad():
+        out = backbone.encode(_images(), ["<image>\nGo straight at the junction", "turn left"])
+        b, k, d = out.lm_inputs.shape
+        assert (b, k, d) == out.hidden_states.shape
+        lengths = out.attention_mask.sum(1)
+        prompt_pos = torch.arange(k).expand(b, -1)
+        h, cache = backbone.lm_forward(out.lm_inputs, out.attention_mask, prompt_pos)
+        assert cache is None
+        torch.testing.assert_close(h * out.attention_mask[..., None], out.hidden_states * out.attention_mask[..., None])
+        x = torch.randn(b, 3, d, generator=torch.Generator().manual_seed(0)) * 0.1
+        pos = torch.cat([prompt_pos, lengths[:, None] + torch.arange(3)], 1)
+        mask = torch.cat([out.attention_mask, torch.ones(b, 3, dtype=out.attention_mask.dtype)], 1)
+        full, _ = backbone.lm_forward(torch.cat([out.lm_inputs, x], 1), mask, pos)
+        first, cache = backbone.lm_forward(torch.cat([out.lm_inputs, x[:, :1]], 1), mask[:, :k + 1], pos[:, :k + 1],
+                                           use_cache=True)
+        rest, cache = backbone.lm_forward(x[:, 1:], mask, pos[:, k + 1:], past_key_values=cache, use_cache=True)
+        logits = backbone.lm_output_embeddings()(full)
+    assert logits.shape == (b, k + 3, backbone.lm_vocab_size) and backbone.lm_input_embeddings().weight.shape[1] == d
+    torch.testing.assert_close(torch.cat([first[:, -1:], rest], 1), full[:, k:], atol=1e-5, rtol=1e-4)
