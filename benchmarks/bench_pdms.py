@@ -1,6 +1,8 @@
 """PDM scorer throughput on this machine: ``python benchmarks/bench_pdms.py [--scenes 960] [--cold 120]``.
 
-Scenes: the 60 NAVSIM v1.1 reference scenes (tests/data/navsim-fixtures), repeated under new tokens.
+Scenes: the 60 NAVSIM v1.1 reference scenes (tests/data/navsim-fixtures), repeated under new tokens with
+the whole scene shifted by a few centimetres per repeat and the prediction changed slightly, so every
+scene is distinct (no content-keyed memo can skip a repeat).
 Printed, all measured in this process (compare ratios; absolute rates move with the machine's load,
 which is printed too):
 
@@ -11,7 +13,8 @@ which is printed too):
   scene at a time, in process), the batched scorer with 1 worker, and with 2 worker processes (first
   call of a fresh scorer, pool start included; second call on the same scorer, workers and their memo
   warm), with the ratio to the baseline and to NAVSIM's recorded 0.05 s per scene on one core (20/s);
-* scenes per CPU-second of the process for the in-process rows (load-independent, unlike wall time);
+* scenes per CPU-second (this process and its worker processes together; load-independent, unlike wall
+  time): on N idle cores a row with N workers runs at up to N times its CPU rate;
 * the scorer's peak RSS for 10,000 given-reference scenes, in a fresh process (``--rss-scenes``).
 """
 
@@ -28,6 +31,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 FIXTURES = Path(__file__).resolve().parent.parent / "tests" / "data" / "navsim-fixtures" / "scenes.jsonl.gz"
 NAVSIM_S_PER_SCENE = 0.05  # NAVSIM v1.1 pdm_score(), median per scene on one core (fixtures README)
 KEYS = {"nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ddc": "driving_direction_compliance",
@@ -39,16 +44,44 @@ def records() -> list[dict]:
         return [json.loads(line) for line in f if line.strip()]
 
 
+def distinct_copy(s, r: int):
+    """Repeat ``r`` of fixture scene ``s`` under a new token, with different content: the whole scene
+    (map, centreline, ego, objects, reference) shifted by a few centimetres per repeat, so no memo or cache
+    keyed on scene content can let a repeat skip work (repeat 0 is the fixture itself)."""
+    if r == 0:
+        return dataclasses.replace(s, token=f"{s.token}#0")
+    d = np.array([0.0137 * r, -0.0091 * r])
+
+    def shift(a):
+        a = np.array(a, dtype=np.float64)
+        a[..., :2] += d
+        return a
+
+    polygons = tuple(dataclasses.replace(p, exterior=shift(p.exterior), interiors=tuple(shift(i) for i in p.interiors))
+                     for p in s.polygons)
+    tracks = tuple(dataclasses.replace(t, states=shift(t.states)) for t in s.tracks)
+    ego = dataclasses.replace(s.ego, x=s.ego.x + d[0], y=s.ego.y + d[1])
+    ref = None if s.reference_trajectory is None else shift(s.reference_trajectory)
+    return dataclasses.replace(s, token=f"{s.token}#{r}", polygons=polygons, tracks=tracks, ego=ego,
+                               centerline=shift(s.centerline), reference_trajectory=ref)
+
+
 def load(n: int, cold: bool):
+    """``n`` scenes: the fixtures, then distinct shifted repeats (:func:`distinct_copy`); each prediction is
+    the fixture's agent trajectory with a small repeat-dependent change of its poses."""
     from geovla_core.scoring import scene_from_dict
 
     base = [scene_from_dict(r["scene"]) for r in records()]
     scenes, preds = [], {}
     for i in range(n):
-        s = base[i % len(base)]
-        s = dataclasses.replace(s, token=f"{s.token}#{i}", reference_trajectory=None if cold else s.reference_trajectory)
+        r = i // len(base)
+        s = distinct_copy(base[i % len(base)], r)
+        if cold:
+            s = dataclasses.replace(s, reference_trajectory=None)
         scenes.append(s)
-        preds[s.token] = {"poses": s.agent_trajectory.tolist(), "interval_length": 0.5}
+        poses = np.array(s.agent_trajectory, dtype=np.float64)
+        poses[:, 0] += 1e-3 * r * np.arange(1, len(poses) + 1) / len(poses)  # up to r mm further at the end
+        preds[s.token] = {"poses": poses.tolist(), "interval_length": 0.5}
     return scenes, preds
 
 
@@ -64,17 +97,33 @@ def fixture_matches() -> tuple[int, int]:
     return ok, len(recs)
 
 
-def timed(scorer, scenes, preds) -> tuple[float, float | None]:
-    """``(scenes per wall second, scenes per CPU second of this process)``; the CPU rate is given only
-    when all the work ran in this process (it does not move with the machine's load as wall time does)."""
+def _cpu_of(pids: list[int]) -> float:
+    """CPU seconds (user + system) used so far by the processes ``pids`` (Linux /proc; 0 elsewhere)."""
+    total = 0.0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
+
+
+def timed(scorer, scenes, preds) -> tuple[float, float]:
+    """``(scenes per wall second, scenes per CPU second)``, the CPU of this process (all its threads) plus
+    that of the scorer's worker processes over the call (forked during a fresh scorer's first call, so
+    their whole life): the CPU rate does not move with the machine's load the way wall time does."""
+    workers_before = _cpu_of(scorer.executor.worker_pids()) if scorer.workers > 1 else 0.0
     t, c = time.perf_counter(), time.process_time()
     result = scorer.score(scenes, preds)
     dt, dc = time.perf_counter() - t, time.process_time() - c
+    if scorer.workers > 1:
+        dc += _cpu_of(scorer.executor.worker_pids()) - workers_before
     assert result.summary()["n_invalid"] == 0
-    return len(scenes) / dt, (len(scenes) / dc if scorer.workers == 1 else None)
+    return len(scenes) / dt, len(scenes) / dc
 
 
-def rates(n: int, cold: bool, workers: int) -> list[tuple[str, tuple[float, float | None]]]:
+def rates(n: int, cold: bool, workers: int) -> list[tuple[str, tuple[float, float]]]:
     from geovla_core.scoring import PDMScorer
 
     scenes, preds = load(n, cold)
@@ -122,8 +171,7 @@ def main() -> None:
         base = rows[0][1][0]
         print(f"-- {label}, {n} scenes")
         for name, (r, cpu) in rows:
-            per_cpu = f"{cpu:14.1f}" if cpu else f"{'-':>14}"
-            print(f"{'  ' + name:<62}{r:10.1f}{r / base:12.2f}{r / navsim:10.1f}{per_cpu}")
+            print(f"{'  ' + name:<62}{r:10.1f}{r / base:12.2f}{r / navsim:10.1f}{cpu:14.1f}")
     if args.rss_scenes:
         out = subprocess.run([sys.executable, __file__, "--rss-child", str(args.rss_scenes)], capture_output=True,
                              text=True, check=True).stdout

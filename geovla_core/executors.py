@@ -8,7 +8,9 @@ executor or the number of workers:
 * ``LocalExecutor(workers=N)``: N worker processes that stay alive across calls (``close()`` or a ``with``
   block ends them); with ``affinity=True`` task ``i`` of a call goes to worker ``i % N``, so a worker sees
   the same tasks again on the next call over the same inputs and its in-process caches (the scorer's
-  per-scene memo) stay warm; without it, tasks go to whichever worker is free (uneven tasks);
+  per-scene memo) stay warm; without it, tasks go to whichever worker is free (uneven tasks). Where
+  workers start by fork, :meth:`LocalExecutor.forks_next_map` tells a caller that the next ``map`` starts
+  them, so inputs it holds in a module global beforehand reach the workers without being pickled;
 * ``RayExecutor(address=None)``: one Ray task per task, on the cluster at ``address`` (``"auto"``, a
   ``ray://`` URL) or on a local Ray instance started for it. Ray is an optional extra:
   ``pip install "geovla-core[ray]"``.
@@ -80,6 +82,19 @@ class LocalExecutor(Executor):
             else:
                 self._pools = [ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)]
         return self._pools
+
+    def forks_next_map(self, n_tasks: int) -> bool:
+        """Whether ``map`` over ``n_tasks`` tasks starts new worker processes by fork (none are running):
+        they are forked at the first submit, so they inherit whatever this process holds at that moment."""
+        running = bool(self._pools) and self._pid == os.getpid()
+        return (self.workers > 1 and n_tasks > 1 and not running
+                and _mp_context().get_start_method() == "fork")
+
+    def worker_pids(self) -> list[int]:
+        """Process ids of the running worker processes (none before the first ``map`` that needs them)."""
+        if self._pid != os.getpid():
+            return []
+        return [pid for p in self._pools for pid in (getattr(p, "_processes", None) or {})]
 
     def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[Any]:
         tasks = list(tasks)

@@ -13,6 +13,7 @@ on persistent worker processes when ``workers > 1`` or on Ray (:mod:`geovla_core
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -238,10 +239,25 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
 
 
 _WORKER_MEMOS: dict[str, dict] = {}  # per worker process, one memo per reference-planner config
+# the jobs of score() calls whose worker processes are forked during the call: the workers inherit them and
+# get (call, start, stop) slices instead of pickled scenes
+_INHERITED: dict[int, list[_Job]] = {}
+_CALLS = itertools.count()
+
+
+@dataclass(frozen=True)
+class _Inherited:
+    call: int
+    start: int
+    stop: int
 
 
 def _worker(args: tuple) -> list[SceneScore]:
     jobs, cache_dir, planner, keep_states = args
+    if isinstance(jobs, _Inherited):
+        jobs = _INHERITED[jobs.call][jobs.start:jobs.stop]
+    else:  # workers already running: scenes inherited at the fork are no longer needed here
+        _INHERITED.clear()
     memo = _WORKER_MEMOS.setdefault(repr(planner), {})
     out = score_chunk(jobs, cache_dir, planner, memo=memo)
     if not keep_states:  # do not ship what the caller drops
@@ -311,20 +327,29 @@ class PDMScorer:
         if unknown:
             raise PredictionError(f"{len(unknown)} prediction(s) name unknown scene tokens, e.g. {unknown[:5]}")
         jobs = [_Job(s, predictions.get(s.token)) for s in scene_list]
-        chunks = [jobs[i:i + self.chunk_size] for i in range(0, len(jobs), self.chunk_size)]
         out: list[SceneScore] = []
         bar = _progress(len(jobs), self.progress)
         ex = self.executor
-        in_process = isinstance(ex, LocalExecutor) and (ex.workers == 1 or len(chunks) == 1)
+        in_process = isinstance(ex, LocalExecutor) and (ex.workers == 1 or len(jobs) <= self.chunk_size)
         if in_process:
-            for chunk in chunks:
+            for i in range(0, len(jobs), self.chunk_size):
+                chunk = jobs[i:i + self.chunk_size]
                 out.extend(score_chunk(chunk, self.cache_dir, self.planner, memo=self._memo))
                 bar.update(len(chunk))
         else:
+            bounds = _balanced_chunks(len(jobs), self.chunk_size, getattr(ex, "workers", 1))
+            call = None
+            if isinstance(ex, LocalExecutor) and ex.forks_next_map(len(bounds)):
+                call = next(_CALLS)
+                _INHERITED[call] = jobs  # the workers fork at the first submit and inherit the scenes
+            chunks = [_Inherited(call, a, b) if call is not None else jobs[a:b] for a, b in bounds]
             tasks = [(c, self.cache_dir, self.planner, self.keep_states) for c in chunks]
-            for res in ex.map(_worker, tasks):
-                out.extend(res)
-                bar.update(len(res))
+            try:
+                for res in ex.map(_worker, tasks):
+                    out.extend(res)
+                    bar.update(len(res))
+            finally:
+                _INHERITED.pop(call, None)
         bar.close()
         if not self.keep_states:
             for s in out:
@@ -334,6 +359,15 @@ class PDMScorer:
     def score_scene(self, scene: ScoringScene, prediction: Any) -> SceneScore:
         """One scene (in process)."""
         return score_chunk([_Job(scene, prediction)], self.cache_dir, self.planner, memo=self._memo)[0]
+
+
+def _balanced_chunks(n: int, chunk_size: int, workers: int) -> list[tuple[int, int]]:
+    """``(start, stop)`` of chunks of at most ``chunk_size`` jobs, as many as a multiple of ``workers`` and of
+    equal size (within one), so every worker gets the same amount of work and none waits for a short tail."""
+    per = -(-n // max(chunk_size, 1))
+    k = max(workers, -(-per // workers) * workers)
+    edges = [round(i * n / k) for i in range(k + 1)]
+    return [(a, b) for a, b in zip(edges, edges[1:]) if b > a]
 
 
 class _NoBar:

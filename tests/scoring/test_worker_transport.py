@@ -1,0 +1,69 @@
+"""Scenes reach the scorer's worker processes without pickling when the workers fork during the call.
+
+A fresh ``PDMScorer(workers=2)`` forks its workers at the first submit of ``score()``; they inherit the
+call's jobs and get (start, stop) slices. A second call on the same scorer ships pickled chunks. Both must
+give exactly the in-process scores, and a bad prediction must still cost exactly its own scene.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from geovla_core.executors import LocalExecutor
+from geovla_core.scoring import PDMScorer, pdms, scene_from_dict
+
+METRICS = ("nc", "dac", "ddc", "ttc", "comfort", "ep", "score")
+
+
+@pytest.fixture(scope="module")
+def scenes_preds(navsim_scenes):
+    base = [scene_from_dict(r["scene"]) for r in navsim_scenes]
+    scenes = [dataclasses.replace(base[i % len(base)], token=f"{base[i % len(base)].token}#{i}") for i in range(25)]
+    preds = {s.token: {"poses": s.agent_trajectory.tolist(), "interval_length": 0.5} for s in scenes}
+    return scenes, preds
+
+
+def _same(a, b):
+    assert [s.token for s in a.scenes] == [s.token for s in b.scenes]
+    for x, y in zip(a.scenes, b.scenes):
+        assert x.valid == y.valid and x.reason == y.reason
+        if x.valid:
+            assert all(getattr(x, k) == getattr(y, k) for k in METRICS), x.token
+
+
+def test_fresh_workers_inherit_the_scenes_and_score_as_in_process(scenes_preds, monkeypatch):
+    scenes, preds = scenes_preds
+    bad = dict(preds)
+    bad[scenes[7].token] = {"poses": [[1e300, 1e300, 0.0]] * 8, "interval_length": 0.5}
+    alone = PDMScorer(chunk_size=4).score(scenes, bad)
+    shipped = []
+    real_map = LocalExecutor.map
+    monkeypatch.setattr(LocalExecutor, "map", lambda self, fn, tasks: shipped.extend(t[0] for t in tasks)
+                        or real_map(self, fn, tasks))
+    with PDMScorer(workers=2, chunk_size=4) as scorer:
+        assert scorer.executor.forks_next_map(2)
+        first = scorer.score(scenes, bad)
+        assert all(isinstance(c, pdms._Inherited) for c in shipped)  # slices, not scenes
+        assert len(shipped) % 2 == 0 and max(c.stop - c.start for c in shipped) <= 4
+        assert not pdms._INHERITED  # the parent drops its reference after the call
+        assert not scorer.executor.forks_next_map(2) and len(scorer.executor.worker_pids()) == 2
+        shipped.clear()
+        second = scorer.score(scenes, bad)  # running workers: pickled chunks
+        assert shipped and all(isinstance(c, list) for c in shipped)
+    _same(alone, first)
+    _same(alone, second)
+    assert [s.token for s in first.scenes if not s.valid] == [scenes[7].token]
+
+
+def test_balanced_chunks_cover_every_job_once():
+    for n in (1, 2, 5, 63, 64, 65, 960, 1001):
+        for size in (1, 7, 64):
+            for workers in (1, 2, 3):
+                b = pdms._balanced_chunks(n, size, workers)
+                assert [i for lo, hi in b for i in range(lo, hi)] == list(range(n))
+                assert max(hi - lo for lo, hi in b) <= size
+                lengths = [hi - lo for lo, hi in b]
+                assert max(lengths) - min(lengths) <= 1
+                assert len(b) % workers == 0 or len(b) == n  # equal shares unless jobs are too few
