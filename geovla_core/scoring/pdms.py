@@ -27,7 +27,7 @@ from .constants import ReferencePlannerConfig
 from .engine import PreparedScene, ProposalMetrics, aggregate, metrics_of_scenes
 from .errors import PredictionError, ScoringError
 from .predictions import as_trajectory
-from .reference_planner import ProposalGenerator, planning_inputs, planning_scene
+from .reference_planner import plan_references
 from .results import PDMSResult, SceneScore
 from .scene import ScoringScene
 from .simulation import simulate
@@ -130,20 +130,9 @@ def _check_finite(states: np.ndarray, what: str) -> None:
 
 
 def _plan_references(prepared: list[PreparedScene], planner: ReferencePlannerConfig) -> list[np.ndarray]:
-    """PDM-Closed references for scenes without one: unroll 15 proposals per scene, simulate all scenes'
-    proposals in one batch, score each scene's against its forecast (one metrics batch), unroll the best
-    on to 5 s."""
-    inputs = [planning_inputs(p, planner) for p in prepared]
-    generators = [ProposalGenerator(i, planner) for i in inputs]
-    simulated = _simulate_batch([g.proposals for g in generators], [p.initial_state for p in prepared])
-    for states in simulated:
-        _check_finite(states, "reference planner's proposals")
-    scored = metrics_of_scenes([planning_scene(p, i) for p, i in zip(prepared, inputs)], simulated)
-    out = []
-    for p, g, m in zip(prepared, generators, scored):
-        best = int(np.argmax(aggregate(m).score))
-        out.append(reference_proposal_states(p.scene.ego, g.extend(best)))
-    return out
+    """PDM-Closed references for scenes without one, planned together (:func:`.plan_references`), as
+    proposal states."""
+    return [reference_proposal_states(p.scene.ego, poses) for p, poses in zip(prepared, plan_references(prepared, planner))]
 
 
 def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,

@@ -19,10 +19,14 @@ between the ego and the 5 s reach at the top speed (``PDMPath.substring``), buff
 the free-road lead sits at the path's end with the ego's half length as its rear.
 Red lights (``red_lights``: polygons of on-route lane connectors whose light is red) stop the IDM like
 static objects but are no obstacles for the scorer, as in NAVSIM.
+
+Many scenes are planned together (:func:`plan_references`): one generator steps the proposals of all
+scenes, one simulation and one metrics batch score them; :func:`plan_reference` is the batch of one.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -163,50 +167,156 @@ def planning_inputs(prepared, config: ReferencePlannerConfig | None = None,
 
 
 class ProposalGenerator:
-    """``PDMGenerator``: IDM proposals along the lateral paths; ``extend`` completes the chosen one."""
+    """``PDMGenerator`` for a batch of scenes: the IDM proposals of every scene's lateral paths, stepped
+    together (one numpy / shapely call per step for all scenes and proposals); ``extend`` completes each
+    scene's chosen proposal.
 
-    def __init__(self, inputs: PlanningInputs, config: ReferencePlannerConfig):
+    Rows are scene-major, then lateral path, then speed fraction (``row = (s * paths + lat) * fractions +
+    lon``). What does not depend on the previous step is computed once before the loop: the corridor of
+    each path, the obstacles inside it in each frame the leading agent is searched in, and their progress
+    along the path; the loop keeps only the IDM update, the interpolation of the new progress and, every
+    2nd step, the distances from the ego boxes to the obstacles ahead.
+    """
+
+    def __init__(self, inputs: Sequence[PlanningInputs], config: ReferencePlannerConfig):
         self.config = config
-        self.inputs = inputs
-        obs = inputs.observation
-        limit = inputs.speed_limit_mps
+        self.inputs = list(inputs)
         fractions = np.asarray(config.speed_limit_fractions, dtype=np.float64)
-        self.targets = fractions * (limit if limit is not None else config.fallback_target_velocity)
-        self.n_lon = len(self.targets)
-        centerline = inputs.scene.centerline
-        self.paths = [PDMPath(centerline)] + [PDMPath(parallel_poses(centerline, o)) for o in config.lateral_offsets]
-        n = len(self.paths) * self.n_lon
+        self.n_lon = len(fractions)
+        self.n_lat = 1 + len(config.lateral_offsets)
+        n_scenes = len(self.inputs)
+        limits = [i.speed_limit_mps if i.speed_limit_mps is not None else config.fallback_target_velocity
+                  for i in self.inputs]
+        self.targets = fractions[None] * np.asarray(limits, dtype=np.float64).reshape(-1, 1)  # (scenes, fractions)
+        self.paths = [p for i in self.inputs for p in
+                      [PDMPath(i.scene.centerline)] + [PDMPath(parallel_poses(i.scene.centerline, o))
+                                                      for o in config.lateral_offsets]]
+        self._tables()
+        per_scene = self.n_lat * self.n_lon
+        n = n_scenes * per_scene
         steps = config.trajectory_poses + 1
         self.states = np.zeros((n, steps, STATE_SIZE))
         self.idm = np.zeros((n, steps, 2))  # progress, velocity
         self.lead = np.zeros((n, steps, 3))  # progress, velocity, rear length
-        self._corridor: dict[int, shapely.Geometry] = {}
-        rear_axle = inputs.initial_state[:2]
-        for lat, path in enumerate(self.paths):
-            rows = self._rows(lat)
-            progress0 = float(path.project(rear_axle)[0])
-            self.idm[rows, 0] = (progress0, inputs.initial_state[3])
-            self.states[rows, 0, :3] = path.interpolate([progress0])[0]
-        self._present = [np.flatnonzero(obs.frame_entries[:, t] >= 0) for t in range(obs.frame_entries.shape[1])]
-        self._red_polys = np.array(list(inputs.red_lights), dtype=object)
-        for lat in range(len(self.paths)):
-            for t in range(1, config.proposal_poses + 1):
-                self._step(lat, self._rows(lat), t)
-
-    def _rows(self, lat: int) -> np.ndarray:
-        return np.arange(lat * self.n_lon, (lat + 1) * self.n_lon)
+        self._row_path = np.arange(n) // self.n_lon
+        self._row_target = np.repeat(self.targets[:, None], self.n_lat, axis=1).reshape(-1)
+        inits = np.array([i.initial_state for i in self.inputs]).reshape(n_scenes, STATE_SIZE)
+        rear_axles = np.repeat(inits[:, :2], self.n_lat, axis=0)
+        self._start = shapely.line_locate_point(self._lines, shapely.points(rear_axles)) if n else np.empty(0)
+        self.idm[:, 0, PROGRESS] = self._start[self._row_path]
+        self.idm[:, 0, VELOCITY] = np.repeat(inits[:, 3], per_scene)
+        self.states[:, 0, :3] = self._interpolate(self._row_path, self.idm[:, 0, PROGRESS])
+        self._obstacles()
+        rows = np.arange(n)
+        for t in range(1, config.proposal_poses + 1):
+            self._step(rows, rows - rows % self.n_lon, t)
 
     @property
     def proposals(self) -> np.ndarray:
-        """``(15, 41, 11)`` proposal states (x, y, heading set), lateral path outer, speed fraction inner."""
-        return self.states[:, :self.config.proposal_poses + 1]
+        """``(scenes, 15, 41, 11)`` proposal states (x, y, heading set), lateral path outer, speed inner."""
+        n_props = self.n_lat * self.n_lon
+        return self.states[:, :self.config.proposal_poses + 1].reshape(len(self.inputs), n_props, -1, STATE_SIZE)
 
-    def _step(self, lat: int, rows: np.ndarray, t: int) -> None:
-        self._update_lead(lat, rows, t)
+    # ---- what does not change over the steps
+
+    def _tables(self) -> None:
+        """The paths' sorted progress as one complex key array (path index + 1j * progress: numpy orders
+        complex numbers lexicographically, so one ``searchsorted`` finds every row's segment in its path)."""
+        sizes = np.array([len(p._x) for p in self.paths], dtype=np.int64)
+        self._offsets = np.concatenate(([0], np.cumsum(sizes)))
+        self._sizes = sizes
+        self._x = np.concatenate([p._x for p in self.paths]) if self.paths else np.empty(0)
+        self._y = np.concatenate([p._y for p in self.paths]) if self.paths else np.empty((0, 3))
+        self._keys = np.empty(len(self._x), dtype=np.complex128)
+        self._keys.real = np.repeat(np.arange(len(self.paths)), sizes)
+        self._keys.imag = self._x
+        self._length = np.array([p.length for p in self.paths])
+        self._lines = np.array([p.linestring for p in self.paths], dtype=object).reshape(-1)
+        self._line_length = shapely.length(self._lines)
+
+    def _interpolate(self, path: np.ndarray, distances: np.ndarray) -> np.ndarray:
+        """``PDMPath.interpolate`` of each row's distance along its path (``path[i]``), all rows at once."""
+        d = np.clip(distances, 1e-5, self._length[path])
+        query = np.empty(len(d), dtype=np.complex128)
+        query.real, query.imag = path, d
+        idx = (np.searchsorted(self._keys, query) - self._offsets[path]).clip(1, self._sizes[path] - 1)
+        lo = self._offsets[path] + idx - 1
+        hi = lo + 1
+        x, y = self._x, self._y
+        slope = (y[hi] - y[lo]) / (x[hi] - x[lo])[:, None]
+        out = slope * (d - x[lo])[:, None] + y[lo]
+        out[..., 2] = normalize_angle(out[..., 2])
+        out[np.isnan(out)] = 0.0
+        return out
+
+    def _obstacles(self) -> None:
+        """Per leading-agent frame, the obstacles inside each path's corridor, in NAVSIM's order (the
+        frame's objects by track, then the red lights), with their progress along the path."""
+        c = self.config
+        n_paths = len(self.paths)
+        # the corridor: the path's vertices between the ego and the 5 s reach at the top speed, buffered
+        reach = np.abs(np.max(self.targets, axis=1)) * c.trajectory_poses * C.DT if n_paths else np.empty(0)
+        lines = [p.substring(s, s + r) for p, s, r in zip(self.paths, self._start, np.repeat(reach, self.n_lat))]
+        corridors = shapely.buffer(np.array(lines, dtype=object).reshape(-1), C.EGO_WIDTH / 2, cap_style="square")
+        frames = [t for t in range(1, c.trajectory_poses + 1) if t % c.leading_agent_update_rate == 0]
+        lead_frame = np.zeros(C.NUM_OBSERVATION_FRAMES, dtype=bool)
+        lead_frame[[f for f in frames if f < C.NUM_OBSERVATION_FRAMES]] = True
+        parts = []  # per scene: path, frame (-1: every frame), order, polygon, centroid, agent, speed, heading, light
+        for s, inp in enumerate(self.inputs):
+            obs = inp.observation
+            ent = np.flatnonzero(lead_frame[obs.entry_frame]) if len(obs.entry_frame) else np.empty(0, np.int64)
+            lights = np.array(list(inp.red_lights), dtype=object)
+            n_ent, n_obj = len(ent), len(ent) + len(lights)
+            if n_obj == 0:
+                continue
+            track = obs.entry_track[ent]
+            polys = np.concatenate([obs.entry_polygons[ent], lights])
+            xy = np.concatenate([obs.entry_centroids[ent],
+                                 shapely.get_coordinates(shapely.centroid(lights)).reshape(-1, 2)])
+            path = np.repeat(s * self.n_lat + np.arange(self.n_lat), n_obj)
+            obj = np.tile(np.arange(n_obj), self.n_lat)
+            keep = shapely.intersects(polys[obj], corridors[path])
+            path, obj = path[keep], obj[keep]
+            is_ent = obj < n_ent
+            e = np.where(is_ent, obj, 0)
+            tr = track[e] if n_ent else np.zeros(len(obj), np.int64)
+            n_tracks = len(obs.is_agent)
+            parts.append((
+                path, np.where(is_ent, obs.entry_frame[ent][e] if n_ent else 0, -1),
+                np.where(is_ent, tr, n_tracks + obj - n_ent), polys[obj], xy[obj],
+                is_ent & (obs.is_agent[tr] if n_tracks else False),
+                np.where(is_ent, obs.first_speed[tr] if n_tracks else 0.0, 0.0),
+                np.where(is_ent, obs.first_heading[tr] if n_tracks else 0.0, 0.0), ~is_ent,
+            ))
+        cat = [np.concatenate(col) for col in zip(*parts)] if parts else None
+        if cat is None:
+            path, frame, order = (np.empty(0, np.int64),) * 3
+            polys, xy = np.empty(0, dtype=object), np.empty((0, 2))
+            self._obs_agent, self._obs_light = np.zeros(0, bool), np.zeros(0, bool)
+            self._obs_speed, self._obs_heading = np.zeros(0), np.zeros(0)
+        else:
+            path, frame, order, polys, xy, self._obs_agent, self._obs_speed, self._obs_heading, self._obs_light = cat
+        self._obs_polys = polys
+        self._obs_progress = (shapely.line_locate_point(self._lines[path], shapely.points(xy)) if len(path)
+                              else np.empty(0))
+        # per frame: the obstacles sorted by (path, order), and each path's slice of them
+        self._frame_obstacles = {}
+        for t in frames:
+            sel = np.flatnonzero((frame == t) | (frame == -1))
+            sel = sel[np.lexsort((order[sel], path[sel]))]
+            counts = np.bincount(path[sel], minlength=n_paths)
+            self._frame_obstacles[t] = (sel, np.concatenate(([0], np.cumsum(counts)))[:-1], counts)
+
+    # ---- one step
+
+    def _step(self, rows: np.ndarray, group_start: np.ndarray, t: int) -> None:
+        """Step ``t`` of ``rows``; ``group_start[i]``: the first row of row i's leading-agent group (the
+        proposals sharing one leading-agent row)."""
+        self._update_lead(rows, group_start, t)
         c = self.config
         x, v = self.idm[rows, t - 1, PROGRESS], self.idm[rows, t - 1, VELOCITY]
         x_lead, v_lead, l_r = self.lead[rows, t, PROGRESS], self.lead[rows, t, VELOCITY], self.lead[rows, t, LENGTH_REAR]
-        target = self.targets[rows - lat * self.n_lon]
+        target = self._row_target[rows]
         s_star = c.min_gap_to_lead_agent + v * c.headway_time + (v * (v - v_lead)) / (2 * np.sqrt(c.accel_max * c.decel_max))
         s_alpha = np.maximum(x_lead - x - l_r, c.min_gap_to_lead_agent)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -214,73 +324,69 @@ class ProposalGenerator:
         v_dot = np.clip(v_dot, -c.decel_max, c.accel_max)
         self.idm[rows, t, PROGRESS] = x + C.DT * v
         self.idm[rows, t, VELOCITY] = v + C.DT * v_dot
-        self.states[rows, t, :3] = self.paths[lat].interpolate(self.idm[rows, t, PROGRESS])
+        self.states[rows, t, :3] = self._interpolate(self._row_path[rows], self.idm[rows, t, PROGRESS])
 
-    def _corridor_of(self, lat: int, row: int):
-        if lat not in self._corridor:
-            start = self.idm[row, 0, PROGRESS]
-            end = start + abs(float(np.max(self.targets))) * self.config.trajectory_poses * C.DT
-            line = self.paths[lat].substring(start, end)
-            self._corridor[lat] = line.buffer(C.EGO_WIDTH / 2, cap_style="square")
-        return self._corridor[lat]
-
-    def _update_lead(self, lat: int, rows: np.ndarray, t: int) -> None:
+    def _update_lead(self, rows: np.ndarray, group_start: np.ndarray, t: int) -> None:
         if t % self.config.leading_agent_update_rate != 0:
             self.lead[rows, t] = self.lead[rows, t - 1]
             return
-        obs = self.inputs.observation
-        path = self.paths[lat]
-        entries = obs.frame_entries[self._present[t], t]
-        corridor = self._corridor_of(lat, rows[0])
-        if len(entries):
-            entries = entries[shapely.intersects(obs.entry_polygons[entries], corridor)]
-        obj_polys, obj_xy = obs.entry_polygons[entries], obs.entry_centroids[entries]
-        tracks = obs.entry_track[entries]
-        lights = self._red_polys[shapely.intersects(self._red_polys, corridor)] if len(self._red_polys) else self._red_polys
-        if len(lights):  # red lights: after the objects, as in NAVSIM's occupancy map; no velocity
-            obj_polys = np.concatenate([obj_polys, lights])
-            obj_xy = np.concatenate([obj_xy, shapely.get_coordinates(shapely.centroid(lights))])
-            tracks = np.concatenate([tracks, np.full(len(lights), -1)])
-        entries = np.arange(len(obj_polys))  # candidates now index obj_polys / tracks
-        obj_progress = path.project(obj_xy) if len(entries) else np.empty(0)
-        row_values = np.zeros(3)  # one row for all proposals of the path: unset fields carry over (quirk)
-        ego_polys = None
-        for i, r in enumerate(rows):
-            ego_progress = self.idm[r, t - 1, PROGRESS]
-            ahead = obj_progress > ego_progress
-            if ahead.any():
-                cand = entries[ahead]
-                if ego_polys is None:  # the boxes of all rows at once (same polygons as one by one)
-                    ego_polys = polygons(ego_coords(self.states[rows, t - 1, :3][None]))[0]
-                dist = shapely.distance(ego_polys[i], obj_polys[cand])
-                j = int(np.argmin(dist))
-                row_values[PROGRESS] = ego_progress + dist[j]
-                track = tracks[cand[j]]
-                if track < 0:
-                    pass  # a red light: the velocity field keeps the previous proposal's value (quirk)
-                elif obs.is_agent[track]:
-                    rel = normalize_angle(obs.first_heading[track] - self.states[r, t - 1, HEADING])
-                    row_values[VELOCITY] = obs.first_speed[track] * np.cos(rel)
-                else:
-                    row_values[VELOCITY] = 0.0
-            else:
-                row_values[PROGRESS] = path.linestring.length
-                row_values[LENGTH_REAR] = C.EGO_LENGTH / 2
-            self.lead[r, t] = row_values
+        n = len(rows)
+        path = self._row_path[rows]
+        ego_progress = self.idm[rows, t - 1, PROGRESS]
+        sel, first, counts = self._frame_obstacles[t]
+        per_row = counts[path]
+        pair_row = np.repeat(np.arange(n), per_row)
+        starts = np.cumsum(per_row) - per_row
+        pair_obj = sel[np.repeat(first[path] - starts, per_row) + np.arange(len(pair_row))]
+        ahead = self._obs_progress[pair_obj] > ego_progress[pair_row]
+        pair_row, pair_obj = pair_row[ahead], pair_obj[ahead]
+        has = np.zeros(n, dtype=bool)
+        has[pair_row] = True
+        progress = self._line_length[path]  # free road: the path's end, with the ego's half length as rear
+        velocity = np.zeros(n)
+        vel_set = np.zeros(n, dtype=bool)
+        if len(pair_row):
+            with_obj = np.flatnonzero(has)
+            box_of = np.zeros(n, dtype=np.int64)
+            box_of[with_obj] = np.arange(len(with_obj))
+            ego_polys = polygons(ego_coords(self.states[rows[with_obj], t - 1, :3][None]))[0]
+            dist = shapely.distance(ego_polys[box_of[pair_row]], self._obs_polys[pair_obj])
+            # np.argmin per row: the first minimum in NAVSIM's candidate order (NaN counts as smallest)
+            order = np.lexsort((np.where(np.isnan(dist), -np.inf, dist), pair_row))
+            head = np.ones(len(order), dtype=bool)
+            head[1:] = pair_row[order][1:] != pair_row[order][:-1]
+            best = order[head]
+            r, j = pair_row[best], pair_obj[best]
+            progress[r] = ego_progress[r] + dist[best]
+            rel = normalize_angle(self._obs_heading[j] - self.states[rows[r], t - 1, HEADING])
+            velocity[r] = np.where(self._obs_agent[j], self._obs_speed[j] * np.cos(rel), 0.0)
+            vel_set[r] = ~self._obs_light[j]  # a red light leaves the velocity field as it was (quirk)
+        # one leading-agent row per group, filled proposal by proposal: a field a proposal does not set
+        # keeps the previous proposal's value, 0 for the group's first (quirk)
+        self.lead[rows, t, PROGRESS] = progress
+        self.lead[rows, t, VELOCITY] = _carried(velocity, vel_set, rows, group_start)
+        self.lead[rows, t, LENGTH_REAR] = _carried(np.full(n, C.EGO_LENGTH / 2), ~has, rows, group_start)
 
-    def extend(self, best: int) -> np.ndarray:
-        """Unroll proposal ``best`` to the trajectory horizon; ``(51, 3)`` world-frame rear-axle poses."""
-        lat = best // self.n_lon
-        rows = np.array([best])
+    def extend(self, best: np.ndarray) -> np.ndarray:
+        """Unroll each scene's proposal ``best[s]`` to the trajectory horizon: ``(scenes, 51, 3)`` world-frame
+        rear-axle poses."""
+        rows = np.arange(len(self.inputs)) * self.n_lat * self.n_lon + np.asarray(best, dtype=np.int64)
         for t in range(self.config.proposal_poses + 1, self.config.trajectory_poses + 1):
-            self._step(lat, rows, t)
-        return self.states[best][:, [X, Y, HEADING]].copy()
+            self._step(rows, rows, t)
+        return self.states[rows][..., [X, Y, HEADING]].copy()
+
+
+def _carried(values: np.ndarray, is_set: np.ndarray, rows: np.ndarray, group_start: np.ndarray) -> np.ndarray:
+    """Each row's value where set, else the value of the last earlier row of its group that set it, else 0."""
+    last = np.maximum.accumulate(np.where(is_set, np.arange(len(rows)), -1))
+    valid = (last >= 0) & (rows[np.maximum(last, 0)] >= group_start)
+    return np.where(valid, values[np.maximum(last, 0)], 0.0)
 
 
 def unroll_proposals(prepared, config: ReferencePlannerConfig | None = None) -> np.ndarray:
     """``(15, 41, 11)`` PDM-Closed proposals of a prepared scene (lateral path outer, speed inner)."""
     config = config or ReferencePlannerConfig()
-    return ProposalGenerator(planning_inputs(prepared, config), config).proposals
+    return ProposalGenerator([planning_inputs(prepared, config)], config).proposals[0]
 
 
 # ---- 3. choose ------------------------------------------------------------------------------------
@@ -291,19 +397,44 @@ def planning_scene(prepared, inputs: PlanningInputs):
     return replace(prepared, observation=inputs.observation, reference=None)
 
 
-def plan_reference(prepared, config: ReferencePlannerConfig | None = None,
-                   detections: tuple[Track, ...] | None = None, red_lights: tuple = ()) -> np.ndarray:
-    """PDM-Closed's trajectory for a prepared scene: ``(51, 3)`` rear-axle poses at t0 + k * 0.1 s.
+def plan_references(prepared: Sequence, config: ReferencePlannerConfig | None = None,
+                    detections: Sequence[tuple[Track, ...] | None] | None = None,
+                    red_lights: Sequence[tuple] | None = None) -> list[np.ndarray]:
+    """PDM-Closed's trajectories for prepared scenes, planned together: per scene ``(51, 3)`` rear-axle
+    poses at t0 + k * 0.1 s. The proposals of all scenes are unrolled in one batch, simulated in one batch
+    and scored in one metrics batch, each scene's against its own forecast; the best of each scene (its
+    first maximum) is unrolled on to 5 s.
 
-    ``detections``: the objects PDM-Closed observes at t0, when they differ from the first frame of the
-    scene's tracks (NAVSIM plans on the log's raw boxes, the tracks are their 10 Hz interpolation)."""
-    from .engine import aggregate, metrics_of_states
+    ``detections[i]``: the objects PDM-Closed observes at t0 in scene i, when they differ from the first
+    frame of the scene's tracks (NAVSIM plans on the log's raw boxes, the tracks are their 10 Hz
+    interpolation); ``red_lights[i]``: see :func:`planning_inputs`."""
+    from .engine import aggregate, metrics_of_scenes
+    from .errors import ScoringError
     from .simulation import simulate
 
     config = config or ReferencePlannerConfig()
-    inputs = planning_inputs(prepared, config, detections, red_lights)
+    prepared = list(prepared)
+    if not prepared:
+        return []
+    detections = [None] * len(prepared) if detections is None else list(detections)
+    red_lights = [()] * len(prepared) if red_lights is None else list(red_lights)
+    inputs = [planning_inputs(p, config, d, r) for p, d, r in zip(prepared, detections, red_lights, strict=True)]
     gen = ProposalGenerator(inputs, config)
-    states = simulate(gen.proposals, inputs.initial_state)
-    best = int(np.argmax(aggregate(metrics_of_states(planning_scene(prepared, inputs), states)).score))
-    return gen.extend(best)
+    proposals = gen.proposals
+    n_props = proposals.shape[1]
+    with np.errstate(all="ignore"):  # a diverging proposal is refused below, not warned about
+        states = simulate(proposals.reshape(-1, *proposals.shape[2:]),
+                          np.repeat(np.array([i.initial_state for i in inputs]), n_props, axis=0))
+    states = states.reshape(len(inputs), n_props, *states.shape[1:])
+    if not np.isfinite(states).all():
+        raise ScoringError("simulation of the reference planner's proposals diverged (non-finite states; "
+                           "are the poses absurdly large?)")
+    scored = metrics_of_scenes([planning_scene(p, i) for p, i in zip(prepared, inputs)], list(states))
+    best = np.array([int(np.argmax(aggregate(m).score)) for m in scored], dtype=np.int64)
+    return list(gen.extend(best))
 
+
+def plan_reference(prepared, config: ReferencePlannerConfig | None = None,
+                   detections: tuple[Track, ...] | None = None, red_lights: tuple = ()) -> np.ndarray:
+    """PDM-Closed's trajectory for one prepared scene (:func:`plan_references` of one scene)."""
+    return plan_references([prepared], config, [detections], [red_lights])[0]

@@ -88,7 +88,7 @@ def test_pdm_closed_trajectory_has_51_states_and_starts_braking():
     prepared = PreparedScene.build(dataclasses.replace(road_scene(speed=8.0), reference_trajectory=None))
     traj = plan_reference(prepared)
     assert traj.shape == (51, 3) and np.all(np.diff(traj[:, 0]) > 0)
-    gen = ProposalGenerator(planning_inputs(prepared), ReferencePlannerConfig())
+    gen = ProposalGenerator([planning_inputs(prepared)], ReferencePlannerConfig())
     # step 1 sees the all-zero initial lead (searched every 2nd step only): every proposal brakes
     assert np.all(gen.idm[:, 1, 1] == pytest.approx(8.0 - 0.3))
     assert gen.idm[4, 2, 1] > gen.idm[4, 1, 1]  # then the free-road lead: the full-speed proposal accelerates
