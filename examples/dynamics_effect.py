@@ -2,9 +2,13 @@
 
 The quickstart's data and stage-2 settings (scaled by the overrides below), the tiny random LLaVA-style
 backbone (no stage 1). DynVLA as the quickstart configures it, once as is and once with
-``dynamics_transitions=2`` (``<BOD>`` 16 dynamics codes ``<EOD>`` before the actions; the dynamics tokenizer
-is fitted on the training scenes by stage 2). Prints and writes ``results.json``: PDMS of each, the per-scene
-paired difference (with minus without) and its 95 % bootstrap interval, and the decoding latency of each.
+``dynamics_transitions=2``: ``<BOD>`` 16 dynamics codes ``<EOD>`` ``<BOA>`` actions ``<EOA>``, the codes from
+DynVLA's dynamics tokenizer (an encoder over adjacent front-camera frames at 0/1/2 s with separate ego and
+environment VQ codebooks, the ego codes regularised by the ground-truth ego action, decoders of the future
+image and bird's-eye map conditioned on the current ones), fitted on the training scenes by stage 2. Prints
+and writes ``results.json``: PDMS of each, the per-scene paired difference (with minus without) and its 95 %
+bootstrap interval on each held-out set, the dynamics tokenizer's losses on the training and held-out scenes
+(how well its codes describe unseen futures), and the decoding latency of each.
 
     nice -n 10 python examples/dynamics_effect.py --out runs/dynamics_effect [--scenes 500] [--eval 150]
 """
@@ -15,6 +19,21 @@ import argparse
 import json
 import time
 from pathlib import Path
+
+
+def tokenizer_losses(tok, dataset, indices=None, limit: int = 200) -> dict[str, float]:
+    """The fitted dynamics tokenizer's losses (image MSE, BEV BCE, VQ, ego action) on up to ``limit`` scenes."""
+    import torch
+
+    from geovla_plugin_dynvla.processing_dynamics import dynamics_targets
+
+    idx = list(indices if indices is not None else range(len(dataset)))[:limit]
+    data = {k: torch.from_numpy(v) for k, v in dynamics_targets([dataset.scene(i, load_image=False) for i in idx]).items()}
+    with torch.no_grad():
+        out = tok.loss(data["images"], data["bev"], data["actions"])
+        # the same losses when the codes are not read: each future predicted as the current frame
+        still = {"image": float(torch.nn.functional.mse_loss(data["images"][:, :-1], data["images"][:, 1:]))}
+    return {**{k: float(v) for k, v in out.items()}, "copy_current_image_mse": still["image"], "scenes": len(idx)}
 
 
 def main() -> None:
@@ -57,6 +76,7 @@ def main() -> None:
                   for i, (k, ds) in enumerate(sets.items())}
     rows: dict = {}
     latency: dict = {}
+    results_tok: dict = {}
     seed = derive_seed(args.seed, "stage2", "dynvla")
     for label, extra in (("without dynamics tokens", {}), ("with dynamics tokens", {"dynamics_transitions": 2})):
         with isolated_rng(seed):
@@ -69,13 +89,18 @@ def main() -> None:
         for k, ev in evaluators.items():
             with isolated_rng(derive_seed(seed, "eval")):
                 rows[label][k] = ev.evaluate_planner(f"DynVLA {label}", planner)[0]
+        tok = planner.decoder.dynamics_tokenizer
+        if tok is not None:
+            results_tok[label] = {k: tokenizer_losses(tok, ds, evaluators[k].indices if k in evaluators else None)
+                                  for k, ds in (("training scenes", train), *sets.items())}
         x = sets["held-out maps"][0].input
         planner.plan(x)
         t = time.perf_counter()
         for _ in range(20):
             planner.plan(x)
         latency[label] = (time.perf_counter() - t) / 20
-    results: dict = {"args": vars(args), "train_scenes": len(train), "latency_s": latency, "sets": {}}
+    results: dict = {"args": vars(args), "train_scenes": len(train), "latency_s": latency,
+                     "dynamics_tokenizer_losses": results_tok, "sets": {}}
     for k in evaluators:
         a, b = rows["with dynamics tokens"][k], rows["without dynamics tokens"][k]
         d, lo, hi = paired_difference(a, b)
