@@ -68,3 +68,19 @@ def test_scene_build_on_ray_is_byte_identical_to_local(ray_instance, tmp_path):
     build_dataset(BuildConfig(**cfg, executor="ray", workers=2), tmp_path / "ray")
     local, on_ray = _tree_bytes(tmp_path / "local"), _tree_bytes(tmp_path / "ray")
     assert len(local) > 10 and local == on_ray
+
+
+def test_geo_qa_build_on_ray_is_byte_identical_to_local(ray_instance, tmp_path):
+    from geovla_core.qa.build import build_from_scene_dataset
+    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
+    from geovla_core.scenes.camera import CameraConfig
+
+    maps = [p for p in bundled_map_files() if p.suffix == ".xml"][:2]
+    build_dataset(BuildConfig(maps=maps, n=20, seed=3, camera=CameraConfig(height=24, width=48, supersample=1)),
+                  tmp_path / "scenes")
+    for kind in ("static", "dynamic"):
+        build_from_scene_dataset(tmp_path / "scenes", tmp_path / f"local-{kind}", 30, kind=kind, seed=1)
+        build_from_scene_dataset(tmp_path / "scenes", tmp_path / f"ray-{kind}", 30, kind=kind, seed=1,
+                                 executor="ray", workers=2)
+        local, on_ray = _tree_bytes(tmp_path / f"local-{kind}"), _tree_bytes(tmp_path / f"ray-{kind}")
+        assert len(local) > 5 and local == on_ray

@@ -23,6 +23,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="comma-separated registered generator names (default: all of --kind)")
     b.add_argument("--limit-scenes", type=int, default=None, help="use only the first N scenes")
     b.add_argument("--overwrite", action="store_true", help="replace an existing Geo-QA dataset in --out")
+    b.add_argument("--workers", type=int, default=1,
+                   help="worker processes for the per-scene work (the dataset does not depend on it)")
+    b.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help='run the per-scene work on local processes (default) or a Ray cluster (pip install '
+                        '"geovla-core[ray]"; RAY_ADDRESS picks the cluster, else a local instance); the dataset '
+                        'is the same')
     b.set_defaults(func=run_build)
 
     s = sub.add_parser("stats", help="counts per category, answer length, distinct questions")
@@ -39,26 +45,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_build(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from tqdm import tqdm
 
+    from ..atomic import prepare_target
     from ..errors import ConfigError
-    from ..qa.build import build_dataset
-    from ..qa.sources import scenes_from_dataset
+    from ..qa.build import OWNED, build_from_scene_dataset
 
     if args.n <= 0:
         raise ConfigError(f"--n must be positive, got {args.n}")
-    from pathlib import Path
-
-    from ..atomic import prepare_target
-    from ..qa.build import OWNED
-
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
     prepare_target(Path(args.out), overwrite=args.overwrite, owned=OWNED, what="Geo-QA dataset")  # fail fast
     split = None if args.split == "all" else args.split
-    scenes = scenes_from_dataset(args.scenes, split=split, limit=args.limit_scenes,
-                                 progress=lambda it: tqdm(it, desc="scenes", unit="scene"))
     names = [n.strip() for n in args.generators.split(",") if n.strip()] if args.generators else None
-    result = build_dataset(scenes, args.out, args.n, kind=args.kind, seed=args.seed, generators=names, progress=tqdm,
-                           overwrite=args.overwrite)
+    result = build_from_scene_dataset(args.scenes, args.out, args.n, split=split, limit=args.limit_scenes,
+                                      kind=args.kind, seed=args.seed, generators=names, executor=args.executor,
+                                      workers=args.workers, progress=tqdm, overwrite=args.overwrite)
     counts = ", ".join(f"{c} {k}" for c, k in result.counts.items())
     print(f"wrote {len(result.records)} {args.kind} Geo-QA records ({counts}) and {result.images} images to {result.out}")
     return 0

@@ -12,25 +12,26 @@ The directory is built in a temporary sibling and renamed into place at the end
 from __future__ import annotations
 
 import json
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
-
-from PIL import Image
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from ..atomic import AtomicDir, prepare_target
-from ..errors import DatasetError
+from ..errors import DatasetError, GeovlaError
 from .categories import ID_PREFIX, builtin_categories
 from .records import IMAGE_DIR, RECORDS_FILE, QARecord, write_records
-from .sampling import Sample, balanced_samples
+from .sampling import Sample, draw_samples
+from .scan import JPEG_QUALITY, SceneFacts, ScanTask, encode_chunk, encode_jpeg, fact_based, link_or_copy, scan_chunk, scan_scene
 from .scene import QAScene
 
-__all__ = ["BuildResult", "select_generators", "build_records", "build_dataset"]
+__all__ = ["BuildResult", "select_generators", "build_records", "build_dataset", "build_from_scene_dataset",
+           "JPEG_QUALITY"]
 
-JPEG_QUALITY = 92
+SCAN_CHUNK = 128  # scenes per executor task: large enough that a task's overhead is noise
+IMAGE_CHUNK = 256
 BUILD_INFO = "build_info.json"
 OWNED = (RECORDS_FILE, IMAGE_DIR, BUILD_INFO)  # what marks a directory as a Geo-QA dataset of ours
 
@@ -80,24 +81,10 @@ def build_records(samples: Sequence[Sample], kind: str) -> list[QARecord]:
     ]
 
 
-def _write_image(scene: QAScene, target: Path) -> None:
-    tmp = target.with_name(target.name + ".tmp")
+def _image_source(scene: QAScene) -> tuple[str, Any]:
     if isinstance(scene.image, (str, Path)) and Path(scene.image).suffix.lower() in (".jpg", ".jpeg"):
-        # a recorded camera JPEG (NAVSIM's CAM_F0) stays byte for byte: hard-linked where the filesystem
-        # allows (no copy at all), else copied
-        src = Path(scene.image)
-        if not src.is_file():
-            raise DatasetError(f"scene {scene.token}: front image {src} is missing")
-        try:
-            os.link(src, tmp)
-        except OSError:
-            shutil.copyfile(src, tmp)
-    else:
-        img = scene.load_image()
-        if img is None:
-            raise DatasetError(f"scene {scene.token}: has no front image to pair with its Geo-QA samples")
-        Image.fromarray(img).save(tmp, format="JPEG", quality=JPEG_QUALITY)
-    os.replace(tmp, target)
+        return ("link", scene.image)
+    return ("encode", scene.image)
 
 
 def build_dataset(
@@ -115,34 +102,138 @@ def build_dataset(
 
     ``progress`` is a tqdm-like factory (``progress(total=..., desc=...)``) or None for silence;
     ``overwrite`` replaces an earlier Geo-QA dataset in ``out`` (else that is an error).
+    :func:`build_from_scene_dataset` builds the same dataset from a scene dataset directory, on workers.
     """
     builtin_categories(kind)  # validates kind
     out = Path(out)
     prepare_target(out, overwrite=overwrite, owned=OWNED, what="Geo-QA dataset")
     groups = select_generators(kind, generators)
-    samples = balanced_samples(scenes, groups, n, seed, progress=progress)
+    if not scenes:
+        raise DatasetError("no scenes to build Geo-QA from")
+    facts = [scan_scene(s, i, groups, seed, _image_source(s)) for i, s in enumerate(scenes)]
+    samples = _draw(facts, groups, n, seed, progress, resolve=lambda i, gen: scenes[i])
+    return _finish(out, overwrite, samples, groups, kind, progress, None,
+                   {"kind": kind, "seed": seed, "n": n, "scenes": len(scenes)})
+
+
+def build_from_scene_dataset(
+    scenes_dir: str | Path,
+    out: str | Path,
+    n: int,
+    *,
+    split: str | None = "train",
+    limit: int | None = None,
+    kind: str = "static",
+    seed: int = 0,
+    generators: Sequence[str] | None = None,
+    executor: str = "local",
+    workers: int = 1,
+    progress: Callable[..., Any] | None = None,
+    overwrite: bool = False,
+) -> BuildResult:
+    """:func:`build_dataset` over the scenes of a planning-scene dataset directory, byte for byte, with
+    the per-scene work (map queries, JPEG encoding) on an executor (:mod:`geovla_core.executors`):
+    ``local`` with ``workers`` processes, or ``ray``. Memory holds each scene's facts, not the scenes."""
+    from ..executors import get_executor
+    from ..scenes.dataset import SceneDataset
+    from .scan import load_qa_scene
+
+    builtin_categories(kind)
+    out = Path(out)
+    prepare_target(out, overwrite=overwrite, owned=OWNED, what="Geo-QA dataset")
+    groups = select_generators(kind, generators)
+    ds = SceneDataset(scenes_dir, split=split, load_images=False)
+    total = len(ds) if limit is None else min(int(limit), len(ds))
+    if total <= 0:
+        raise DatasetError(f"{scenes_dir}: no scenes" + (f" in split {split!r}" if split else ""))
+    names = tuple(generators) if generators else None
+    step = max(1, min(SCAN_CHUNK, math.ceil(total / (4 * max(1, workers)))))
+    tasks = [ScanTask(str(Path(scenes_dir)), split, a, min(a + step, total), kind, names, int(seed))
+             for a in range(0, total, step)]
+    with get_executor(executor, workers) as ex:
+        bar = progress(total=total, desc="scenes", unit="scene") if progress is not None else None
+        facts: list[SceneFacts] = []
+        for chunk in _unwrap(ex.map(scan_chunk, tasks)):
+            facts.extend(chunk)
+            if bar is not None:
+                bar.update(len(chunk))
+        if bar is not None:
+            bar.close()
+        last: dict[int, QAScene] = {}
+
+        def resolve(i: int, gen: Any) -> Any:  # a plugin generator that reads the scene itself
+            if fact_based(gen):
+                return facts[i]
+            if i not in last:
+                last.clear()
+                last[i] = load_qa_scene(ds, i)[0]
+            return last[i]
+
+        samples = _draw(facts, groups, n, seed, progress, resolve=resolve)
+        pool = None if executor == "local" and workers <= 1 else ex
+        return _finish(out, overwrite, samples, groups, kind, progress, pool,
+                       {"kind": kind, "seed": seed, "n": n, "scenes": total})
+
+
+def _unwrap(results: Iterable[Any]) -> Iterator[Any]:
+    """Results of an executor; an error raised on a worker comes back as the error it was (Ray wraps it)."""
+    try:
+        yield from results
+    except GeovlaError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - only to unwrap a remote GeovlaError
+        cause = getattr(exc, "cause", None)
+        if isinstance(cause, GeovlaError):
+            raise cause from None
+        raise
+
+
+def _draw(facts: list[SceneFacts], groups, n: int, seed: int, progress, resolve) -> list[Sample]:
+    eligible = {cat: [f.index for f in facts if f.eligible[k]] for k, cat in enumerate(groups)}
+    return draw_samples(facts, eligible, groups, n, seed, resolve=resolve, progress=progress)
+
+
+def _finish(out: Path, overwrite: bool, samples: list[Sample], groups, kind: str, progress, pool,
+            info: dict) -> BuildResult:
     records = build_records(samples, kind)
     with AtomicDir(out, overwrite=overwrite, owned=OWNED, what="Geo-QA dataset") as tmp:
-        counts = _write(tmp.path, samples, records, groups, progress,
-                        {"kind": kind, "seed": seed, "n": n, "scenes": len(scenes)})
-    return BuildResult(out, records, counts, len({s.scene.token for s in samples}))
+        by_token = {s.scene.token: s.scene.image for s in samples}
+        _write_images(tmp.path / IMAGE_DIR, by_token, progress, pool)
+        write_records(tmp.path / RECORDS_FILE, records)
+        counts = {c: sum(1 for r in records if r.category == c) for c in groups}
+        info = {**info, "images": len(by_token),
+                "generators": {c: [name for name, _ in g] for c, g in groups.items()}, "counts": counts}
+        (tmp.path / BUILD_INFO).write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+    return BuildResult(out, records, counts, len(by_token))
 
 
-def _write(out: Path, samples, records, groups, progress, info: dict) -> dict[str, int]:
-    image_dir = out / IMAGE_DIR
+def _write_images(image_dir: Path, sources: dict[str, tuple[str, Any]], progress, pool) -> None:
+    """One JPEG per scene: recorded JPEGs hard-linked, other images encoded (on ``pool``'s workers, or on
+    a few threads here: PNG decoding and JPEG encoding release the GIL)."""
     image_dir.mkdir(parents=True, exist_ok=True)
-    by_token = {s.scene.token: s.scene for s in samples}
-    bar = progress(total=len(by_token), desc="images", unit="image") if progress is not None else None
-    # PNG decoding and JPEG encoding release the GIL: a few threads use the cores (same bytes in any order)
-    with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:
-        for _ in pool.map(lambda ts: _write_image(ts[1], image_dir / f"{ts[0]}.jpg"), by_token.items()):
+    bar = progress(total=len(sources), desc="images", unit="image") if progress is not None else None
+    encode: list[tuple[str, Any]] = []
+    for token, (how, src) in sources.items():
+        if how == "link":
+            link_or_copy(src, image_dir / f"{token}.jpg", token)
             if bar is not None:
                 bar.update(1)
+        else:
+            encode.append((token, src))
+
+    def done(token: str, data: bytes) -> None:
+        (image_dir / f"{token}.jpg").write_bytes(data)
+        if bar is not None:
+            bar.update(1)
+
+    if pool is None:
+        with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as threads:
+            for (token, _), data in zip(encode, threads.map(lambda ts: encode_jpeg(*ts), encode)):
+                done(token, data)
+    else:
+        chunks = [encode[a:a + IMAGE_CHUNK] for a in range(0, len(encode), IMAGE_CHUNK)]
+        for chunk, datas in zip(chunks, _unwrap(pool.map(encode_chunk, chunks))):
+            for (token, _), data in zip(chunk, datas):
+                done(token, data)
     if bar is not None:
         bar.close()
-    write_records(out / RECORDS_FILE, records)
-    counts = {c: sum(1 for r in records if r.category == c) for c in groups}
-    info = {**info, "images": len(by_token),
-            "generators": {c: [name for name, _ in g] for c, g in groups.items()}, "counts": counts}
-    (out / BUILD_INFO).write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
-    return counts

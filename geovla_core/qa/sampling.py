@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -19,14 +19,14 @@ from ..errors import DatasetError
 from .records import QAPair
 from .scene import QAScene
 
-__all__ = ["Sample", "quotas", "balanced_samples", "eligible_scenes"]
+__all__ = ["Sample", "quotas", "balanced_samples", "draw_samples", "eligible_scenes"]
 
 _MAX_RETRIES = 8
 
 
 @dataclass(frozen=True)
 class Sample:
-    scene: QAScene
+    scene: Any  # the QAScene (or its SceneFacts) the pair is about
     category: str
     generator: str
     pair: QAPair
@@ -73,6 +73,28 @@ def balanced_samples(
     """
     if not scenes:
         raise DatasetError("no scenes to build Geo-QA from")
+    eligible = {cat: eligible_scenes(scenes, [g for _, g in gens], seed) for cat, gens in generators.items()}
+    return draw_samples(scenes, eligible, generators, n, seed, progress=progress)
+
+
+def draw_samples(
+    scenes: Sequence[Any],
+    eligible: Mapping[str, Sequence[int]],
+    generators: Mapping[str, Sequence[tuple[str, Any]]],
+    n: int,
+    seed: int = 0,
+    *,
+    resolve: Callable[[int, Any], Any] | None = None,
+    progress: Callable[..., Any] | None = None,
+) -> list[Sample]:
+    """The draw of :func:`balanced_samples` once each category's eligible scene indices are known.
+
+    ``scenes`` are QA scenes or :class:`~geovla_core.qa.scan.SceneFacts` (anything with a
+    ``token`` and the ``memo`` the generators read); ``resolve(index, generator)`` gives the object a
+    generator is asked about when that is not ``scenes[index]`` itself.
+    """
+    if not scenes:
+        raise DatasetError("no scenes to build Geo-QA from")
     cats = list(generators)
     want = quotas(n, cats)
     samples: list[Sample] = []
@@ -80,30 +102,30 @@ def balanced_samples(
     for cat in cats:
         gens = list(generators[cat])
         rng = _stream(seed, cat)
-        eligible = eligible_scenes(scenes, [g for _, g in gens], seed)
-        if not eligible and want[cat]:
+        elig = list(eligible[cat])
+        if not elig and want[cat]:
             raise DatasetError(f"category {cat!r}: none of the {len(scenes)} scenes has an answer for it; "
                                f"add scenes where it applies or leave the category out")
         asked: dict[str, set[str]] = defaultdict(set)
         order: list[int] = []
         while len(order) < want[cat]:
-            order.extend(int(i) for i in rng.permutation(eligible))
+            order.extend(int(i) for i in rng.permutation(elig))
         for idx in order[: want[cat]]:
-            scene = scenes[idx]
+            token = scenes[idx].token
             best = None
             for _ in range(_MAX_RETRIES):
                 name, gen = gens[int(rng.integers(len(gens)))]
-                pair = gen.generate(scene, rng)
+                pair = gen.generate(scenes[idx] if resolve is None else resolve(idx, gen), rng)
                 if pair is None:
                     continue
                 best = best or (name, pair)
-                if pair.question not in asked[scene.token]:
+                if pair.question not in asked[token]:
                     best = (name, pair)
                     break
             if best is None:  # the eligibility draw found an answer: retry with other streams
-                raise DatasetError(f"category {cat!r}: scene {scene.token} stopped yielding answers")
-            asked[scene.token].add(best[1].question)
-            samples.append(Sample(scene, cat, best[0], best[1]))
+                raise DatasetError(f"category {cat!r}: scene {token} stopped yielding answers")
+            asked[token].add(best[1].question)
+            samples.append(Sample(scenes[idx], cat, best[0], best[1]))
             if bar is not None:
                 bar.update(1)
     if bar is not None:

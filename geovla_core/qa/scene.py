@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import ValidationError
 from ..maps import RoadMap
 
-__all__ = ["AgentState", "QAScene"]
+__all__ = ["AgentState", "QAScene", "front_image"]
 
 
 @dataclass(frozen=True)
@@ -85,16 +85,20 @@ class QAScene:
 
     def load_image(self) -> np.ndarray | None:
         """The front image as (H, W, 3) uint8, or None when the scene has none."""
-        img = self.image
-        if img is None:
-            return None
-        if callable(img):
-            img = img()
-        if isinstance(img, (str, Path)):
-            from .dataset import load_image
+        return front_image(self.token, self.image)
 
-            img = load_image(Path(img))
-        arr = np.asarray(img)
-        if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
-            raise ValidationError(f"scene {self.token}: front image must be (H, W, 3) uint8, got {arr.shape} {arr.dtype}")
-        return arr
+
+def front_image(token: str, img: Path | np.ndarray | Callable[[], np.ndarray] | None) -> np.ndarray | None:
+    """A scene's front image (a path, an array or a callable returning one) as (H, W, 3) uint8, or None."""
+    if img is None:
+        return None
+    if callable(img):
+        img = img()
+    if isinstance(img, (str, Path)):
+        from .dataset import load_image
+
+        img = load_image(Path(img))
+    arr = np.asarray(img)
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+        raise ValidationError(f"scene {token}: front image must be (H, W, 3) uint8, got {arr.shape} {arr.dtype}")
+    return arr

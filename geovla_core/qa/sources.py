@@ -16,9 +16,11 @@ from .scene import AgentState, QAScene
 __all__ = ["qa_scene_from_scene", "scenes_from_dataset"]
 
 
-def qa_scene_from_scene(scene: Any, image: Path | np.ndarray | Callable[[], np.ndarray] | None = None) -> QAScene:
+def qa_scene_from_scene(scene: Any, image: Path | np.ndarray | Callable[[], np.ndarray] | None = None,
+                        road_map: Any = None) -> QAScene:
     """A :class:`QAScene` from a :class:`geovla_core.scenes.Scene`: ego pose, ego state, the agents
-    observed at frame 0 (the scene time), the route's lanes and the front image."""
+    observed at frame 0 (the scene time), the route's lanes and the front image. ``road_map`` is the
+    scene's map when the caller already has it (else it is loaded)."""
     agents = []
     tracks = scene.agents
     if tracks.num_agents:
@@ -32,7 +34,7 @@ def qa_scene_from_scene(scene: Any, image: Path | np.ndarray | Callable[[], np.n
             ))
     img = image if image is not None else scene.image
     return QAScene(
-        token=scene.token, road_map=scene.load_map(), pose=tuple(float(v) for v in scene.ego_pose),
+        token=scene.token, road_map=scene.load_map() if road_map is None else road_map, pose=tuple(float(v) for v in scene.ego_pose),
         velocity=tuple(scene.ego_state.velocity), acceleration=tuple(scene.ego_state.acceleration),
         agents=agents, route=list(scene.route.lane_ids) if scene.route is not None else None, image=img,
         attributes={"scene_kind": scene.kind, "scenario": scene.scenario, "map": scene.map_ref.name},

@@ -14,6 +14,7 @@ read; a problem raises :class:`~geovla_core.errors.DatasetError` naming the file
 
 from __future__ import annotations
 
+import functools
 import json
 from collections import Counter
 from dataclasses import dataclass
@@ -178,6 +179,12 @@ def record_to_scene(rec: Mapping[str, Any], where: str, root: Path | None = None
         raise DatasetError(f"{where}: field '{field}': {msg}") from None
 
 
+def _load_front(root: Path, rel: Any, shape: Any, where: str, i: int) -> np.ndarray:
+    if not isinstance(rel, str) or not rel:
+        raise DatasetError(f"{where}: scene {i} has no front image")
+    return _read_image(root, rel, shape, where)
+
+
 def _read_image(root: Path, rel: str, shape: Any, where: str) -> np.ndarray:
     base = root.resolve()
     path = (root / rel).resolve()
@@ -279,12 +286,9 @@ class SceneDataset:
             path = (self.root / rel).resolve()
             path = path if path.is_relative_to(self.root.resolve()) else None
 
-        def load() -> np.ndarray:
-            if not isinstance(rel, str) or not rel:
-                raise DatasetError(f"{where}: scene {i} has no front image")
-            return _read_image(self.root, rel, rec.get("image_shape"), where)
-
-        return scene, path, load
+        # a picklable loader that holds what it reads, not the whole record (a Geo-QA build keeps one per
+        # scene, and on workers it travels between processes)
+        return scene, path, functools.partial(_load_front, self.root, rel, rec.get("image_shape"), where, i)
 
     def scene(self, i: int, *, load_image: bool | None = None) -> Scene:
         rec, where = self._record(i)

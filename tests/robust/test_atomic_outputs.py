@@ -112,16 +112,16 @@ def test_readers_refuse_an_incomplete_output(scenes6, tmp_path):
 def test_failed_qa_build_leaves_no_partial_images(scenes6, tmp_path, monkeypatch, capsys):
     from geovla_core.qa import build as qa_build
 
-    real = qa_build._write_image
+    real = qa_build.encode_jpeg
     calls = {"n": 0}
 
-    def write(scene, target):
+    def encode(token, image):
         calls["n"] += 1
         if calls["n"] == 2:
             raise OSError("No space left on device")
-        real(scene, target)
+        return real(token, image)
 
-    monkeypatch.setattr(qa_build, "_write_image", write)
+    monkeypatch.setattr(qa_build, "encode_jpeg", encode)
     out = tmp_path / "qa"
     assert main(["qa", "build", "--scenes", str(scenes6), "--out", str(out), "--n", "20", "--split", "all"]) == 1
     assert "No space left on device" in capsys.readouterr().err

@@ -66,10 +66,14 @@ class QAGenerator:
     def variants(self) -> Sequence[Variant]:
         raise NotImplementedError
 
+    @property
+    def facts_key(self) -> str:
+        """The scene memo key of this generator's facts (a Geo-QA build computes them once per scene)."""
+        return f"qa:{type(self).__module__}.{type(self).__qualname__}"
+
     def generate(self, scene: QAScene, rng: np.random.Generator) -> QAPair | None:
         """One question-answer pair about ``scene``, or None. Deterministic for ``rng``'s state."""
-        key = f"qa:{type(self).__module__}.{type(self).__qualname__}"
-        facts = scene.memo(key, lambda: self.facts(scene))
+        facts = scene.memo(self.facts_key, lambda: self.facts(scene))
         if facts is None:
             return None
         order = rng.permutation(len(self.variants))

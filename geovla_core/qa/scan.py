@@ -1,0 +1,155 @@
+"""The first phase of a Geo-QA build: what each scene can answer, computed once per scene.
+
+For every category a scene is *eligible* when one of the category's generators answers there (drawn
+with the scene's own stream ``[seed, index]``, exactly as :func:`geovla_core.qa.sampling.eligible_scenes`
+does), and each generator's facts (its map queries at the pose) are kept, pickled, so that drawing the
+samples afterwards needs neither the scene nor its map. Scenes are independent of one another, so this
+phase runs in chunks on any executor (:mod:`geovla_core.executors`) with the same result.
+"""
+
+from __future__ import annotations
+
+import io
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ..errors import DatasetError
+from .generators.base import QAGenerator
+from .scene import QAScene, front_image
+
+__all__ = ["SceneFacts", "ScanTask", "fact_based", "scan_scene", "scan_chunk", "encode_chunk", "encode_jpeg",
+           "JPEG_QUALITY"]
+
+JPEG_QUALITY = 92
+
+
+def fact_based(gen: Any) -> bool:
+    """True for a generator whose answers depend on the scene only through its memoised facts (every
+    built-in one): its samples can then be drawn from a :class:`SceneFacts`."""
+    return isinstance(gen, QAGenerator) and type(gen).generate is QAGenerator.generate
+
+
+@dataclass(frozen=True)
+class SceneFacts:
+    """One scene as the sampling phase sees it: token, eligibility per category (in the build's category
+    order), each fact-based generator's facts (pickled) and where its front image comes from."""
+
+    index: int
+    token: str
+    eligible: tuple[bool, ...]
+    facts: Mapping[str, bytes]
+    image: tuple[str, Any] | None = None  # ("link", jpeg path) | ("encode", loader) | None
+
+    def memo(self, key: str, fn: Any = None) -> Any:
+        """The facts under ``key`` (a fresh copy each call: variants only read them)."""
+        try:
+            return pickle.loads(self.facts[key])
+        except KeyError:
+            raise DatasetError(f"scene {self.token}: no facts recorded for {key!r}") from None
+
+
+def scan_scene(scene: QAScene, index: int, groups: Mapping[str, Sequence[tuple[str, Any]]], seed: int,
+               image: tuple[str, Any] | None = None) -> SceneFacts:
+    eligible = []
+    for gens in groups.values():
+        rng = np.random.default_rng([seed & 0xFFFFFFFF, index])
+        eligible.append(any(g.generate(scene, rng) is not None for _, g in gens))
+    facts: dict[str, bytes] = {}
+    for gens in groups.values():
+        for _, g in gens:
+            if fact_based(g) and g.facts_key not in facts:
+                value = scene.memo(g.facts_key, lambda g=g: g.facts(scene))
+                facts[g.facts_key] = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+    return SceneFacts(index, scene.token, tuple(eligible), facts, image)
+
+
+@dataclass(frozen=True)
+class ScanTask:
+    """Scenes ``start``..``stop`` (indices into the split) of a scene dataset directory."""
+
+    root: str
+    split: str | None
+    start: int
+    stop: int
+    kind: str
+    generators: tuple[str, ...] | None
+    seed: int
+
+
+_DATASETS: dict[tuple[str, str | None], Any] = {}
+_MAPS: dict[tuple[str, str], Any] = {}
+
+
+def _dataset(root: str, split: str | None):
+    key = (root, split)
+    if key not in _DATASETS:
+        from ..scenes.dataset import SceneDataset
+
+        _DATASETS[key] = SceneDataset(root, split=split, load_images=False)
+    return _DATASETS[key]
+
+
+def _road_map(scene: Any):
+    key = (scene.map_ref.path, scene.map_ref.name)
+    if key not in _MAPS:  # resolving the map's path once per map, not once per scene
+        _MAPS[key] = scene.load_map()
+    return _MAPS[key]
+
+
+def load_qa_scene(ds: Any, i: int) -> tuple[QAScene, tuple[str, Any]]:
+    """QA scene ``i`` of a scene dataset and its image source: a recorded JPEG (NAVSIM's CAM_F0) is
+    linked as is, anything else is encoded to JPEG when written."""
+    from .sources import qa_scene_from_scene
+
+    scene, recorded, loader = ds.scene_and_image(i)
+    jpeg = recorded is not None and recorded.suffix.lower() in (".jpg", ".jpeg")
+    source = ("link", str(recorded)) if jpeg else ("encode", loader)
+    return qa_scene_from_scene(scene, recorded if jpeg else loader, road_map=_road_map(scene)), source
+
+
+def scan_chunk(task: ScanTask) -> list[SceneFacts]:
+    """:func:`scan_scene` over one chunk of a scene dataset (an executor task)."""
+    from .build import select_generators
+
+    ds = _dataset(task.root, task.split)
+    groups = select_generators(task.kind, task.generators)
+    out = []
+    for i in range(task.start, task.stop):
+        qs, source = load_qa_scene(ds, i)
+        out.append(scan_scene(qs, i, groups, task.seed, source))
+    return out
+
+
+def encode_jpeg(token: str, image: Any) -> bytes:
+    """A front image (array, path or loader) as the JPEG bytes Geo-QA stores."""
+    from PIL import Image
+
+    arr = front_image(token, image)
+    if arr is None:
+        raise DatasetError(f"scene {token}: has no front image to pair with its Geo-QA samples")
+    buf = io.BytesIO()
+    Image.fromarray(arr).save(buf, format="JPEG", quality=JPEG_QUALITY)
+    return buf.getvalue()
+
+
+def encode_chunk(items: Sequence[tuple[str, Any]]) -> list[bytes]:
+    """:func:`encode_jpeg` over ``(token, image)`` pairs (an executor task)."""
+    return [encode_jpeg(token, image) for token, image in items]
+
+
+def link_or_copy(src: str | Path, target: Path, token: str) -> None:
+    """A recorded camera JPEG stays byte for byte: hard-linked where the filesystem allows, else copied."""
+    import os
+    import shutil
+
+    src = Path(src)
+    if not src.is_file():
+        raise DatasetError(f"scene {token}: front image {src} is missing")
+    try:
+        os.link(src, target)
+    except OSError:
+        shutil.copyfile(src, target)
