@@ -81,8 +81,16 @@ def map_layers(roadmap) -> tuple[list[MapPolygon], shapely.STRtree]:
 
 
 def _centerline(xy: np.ndarray) -> np.ndarray:
+    """``[x, y, heading]`` rows: each vertex's heading towards the next, the last repeating the one before, as
+    nuPlan's ``discrete_path`` of each lane. Where lanes join, a route repeats the joint vertex; that
+    zero-length step keeps the heading of the step before it (the end of the previous lane), not
+    ``arctan2(0, 0) = 0``."""
     d = np.diff(xy, axis=0)
     heading = np.arctan2(d[:, 1], d[:, 0])
+    step = np.flatnonzero((d != 0).any(axis=1))
+    if len(step) and len(step) < len(d):  # carry the last real step's heading over repeated vertices
+        last = np.maximum.accumulate(np.where((d != 0).any(axis=1), np.arange(len(d)), -1))
+        heading = heading[np.where(last >= 0, last, step[0])]
     return np.column_stack([xy, np.append(heading, heading[-1])])
 
 
