@@ -84,6 +84,11 @@ class MetricCacheScene:
     centerline: np.ndarray  # (n, 3) x, y, heading
     observation_sample_interval_s: float = 0.1
     extra: dict[str, Any] = field(default_factory=dict)
+    trajectory_steering: np.ndarray | None = None  # (n,) tire steering angle of each state (None: zeros)
+
+    def __post_init__(self) -> None:
+        if self.trajectory_steering is None:
+            object.__setattr__(self, "trajectory_steering", np.zeros(len(self.trajectory)))
 
     def to_scoring_scene(self):
         """The core's :class:`~geovla_core.scoring.ScoringScene` of this cache (``agent_trajectory`` unset)."""
@@ -96,7 +101,7 @@ class MetricCacheScene:
         return ScoringScene(
             token=self.token, polygons=tuple(polygons), route_lane_ids=self.route_lane_ids,
             centerline=self.centerline, ego=self.ego, tracks=tuple(t for t in tracks if t is not None),
-            reference_trajectory=self._reference_41(),
+            reference_trajectory=self._reference_states(),
             meta={"source": "navsim-metric-cache", "log_name": self.log_name, "scenario_type": self.scenario_type,
                   "file": str(self.path)},
         )
@@ -128,20 +133,30 @@ class MetricCacheScene:
         sizes[seen[0]] = (obj.length, obj.width)
         return Track(obj.token, obj.type, obj.length, obj.width, obj.height, states, sizes if varying else None)
 
-    def _reference_41(self) -> np.ndarray:
-        """PDM-Closed's trajectory sampled at t0 + k * 0.1 s, k = 0..40 (rear axle x, y, heading)."""
+    def _reference_states(self) -> np.ndarray:
+        """PDM-Closed's trajectory for the scorer, as NAVSIM's ``pdm_score`` hands it to the simulator.
+
+        NAVSIM samples the whole ``InterpolatedTrajectory`` (``get_trajectory_as_array``: query times
+        ``int((k * 0.1 + t0_s) * 1e6)``, clipped to the trajectory's own first and last time, linear in
+        x, y, velocity, acceleration and steering angle, heading unwrapped and wrapped back). The core does
+        that sampling from states on the 0.1 s grid from t0 (:func:`geovla_core.scoring.trajectory.
+        reference_proposal_states`), so this returns every state on that grid with those columns:
+        ``(n, 8)`` rear-axle x, y, heading, vx, vy, ax, ay, steering angle. PDM-Closed writes its 51
+        states on that grid (exact then); a trajectory off it is first put on it by the same interpolation,
+        held at its first and last state outside its time span as NAVSIM's clipping holds it (where
+        NAVSIM's query times fall 1 us before the grid, up to ~1e-5 m remain: a scoring scene carries
+        reference states on the grid, not their times)."""
         t = self.trajectory_time_us
-        want = self.ego.time_us + np.arange(NUM_STATES, dtype=np.int64) * int(round(DT * 1e6))
-        if len(t) >= NUM_STATES and np.array_equal(t[:NUM_STATES], want):
-            return self.trajectory[:NUM_STATES].copy()
-        if t[0] > want[0] or t[-1] < want[-1]:
-            raise MetricCacheError(
-                f"{self.path}: PDM-Closed trajectory covers {(t[0] - want[0]) * 1e-6:g}..{(t[-1] - want[0]) * 1e-6:g} s, "
-                f"the scorer needs 0..4 s")
-        heading = np.unwrap(self.trajectory[:, 2])
-        out = np.stack([np.interp(want, t, self.trajectory[:, 0]), np.interp(want, t, self.trajectory[:, 1]),
-                        np.interp(want, t, heading)], axis=1)
-        out[:, 2] = (out[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        states = np.column_stack([self.trajectory, self.trajectory_velocity, self.trajectory_steering])
+        step = int(round(DT * 1e6))
+        grid = self.ego.time_us + np.arange(max(NUM_STATES, (int(t[-1]) - self.ego.time_us) // step + 1),
+                                            dtype=np.int64) * step
+        if len(t) == len(grid) and np.array_equal(t, grid):
+            return states.copy()
+        query = np.clip(grid, t[0], t[-1])
+        out = np.stack([np.interp(query, t, states[:, k]) for k in range(states.shape[1])], axis=1)
+        heading = np.interp(query, t, np.unwrap(states[:, 2]))
+        out[:, 2] = (heading + np.pi) % (2 * np.pi) - np.pi  # nuplan's principal_value
         return out
 
 
@@ -254,7 +269,7 @@ class _Reader:
     def metric_cache(self, root: Any, token: str, log_name: str, scenario_type: str) -> MetricCacheScene:
         mc = self.obj(root, "MetricCache", "MetricCache")
         ego, center = self.ego_state(self.field(mc, "ego_state", "MetricCache"), "ego_state")
-        trajectory, times, vel = self.trajectory(self.field(mc, "trajectory", "MetricCache"))
+        trajectory, times, vel, steer = self.trajectory(self.field(mc, "trajectory", "MetricCache"))
         tokens, polys, objects, dt = self.observation(self.field(mc, "observation", "MetricCache"))
         d_tokens, d_layers, d_polys = self.drivable(self.field(mc, "drivable_area_map", "MetricCache"))
         route = self.field(mc, "route_lane_ids", "MetricCache")
@@ -268,26 +283,28 @@ class _Reader:
         return MetricCacheScene(
             token=token, log_name=log_name, scenario_type=scenario_type, path=self.path,
             file_path=str(file_path) if isinstance(file_path, PurePosixPath) else "", ego=ego, ego_center=center,
-            trajectory=trajectory, trajectory_time_us=times, trajectory_velocity=vel, observation_tokens=tokens,
+            trajectory=trajectory, trajectory_time_us=times, trajectory_velocity=vel, trajectory_steering=steer,
+            observation_tokens=tokens,
             observation_polygons=polys, objects=objects, drivable_tokens=d_tokens, drivable_layers=d_layers,
             drivable_polygons=d_polys, route_lane_ids=tuple(route), centerline=centerline,
             observation_sample_interval_s=dt,
         )
 
-    def trajectory(self, value: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def trajectory(self, value: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         t = self.obj(value, "InterpolatedTrajectory", "trajectory")
         if len(t.args) != 1 or not isinstance(t.args[0], list) or len(t.args[0]) < 2:
             raise self.fail("trajectory: expected an InterpolatedTrajectory of at least 2 EgoStates")
-        poses, times, vel = [], [], []
+        poses, times, vel, steer = [], [], [], []
         for i, s in enumerate(t.args[0]):
             v, _ = self.ego_values(s, f"trajectory[{i}]")
             poses.append(v[:3])
             times.append(v[7])
             vel.append(v[3:7])
+            steer.append(v[8])
         times_arr = np.array(times, dtype=np.int64)
         if np.any(np.diff(times_arr) <= 0):
             raise self.fail("trajectory: time points are not increasing")
-        return np.array(poses), times_arr, np.array(vel)
+        return np.array(poses), times_arr, np.array(vel), np.array(steer)
 
     def observation(self, value: Any):
         obs = self.obj(value, "PDMObservation", "observation")
