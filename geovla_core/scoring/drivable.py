@@ -31,17 +31,39 @@ class DrivableMap:
     on_route_idx: np.ndarray  # lanes / lane connectors on the route
     intersection_idx: np.ndarray
 
+    bounds: np.ndarray | None = None  # (n, 4) minx, miny, maxx, maxy (computed when not given)
+
     @classmethod
-    def build(cls, polygons: tuple[MapPolygon, ...] | list[MapPolygon], center_xy: tuple[float, float],
-              route_lane_ids: tuple[str, ...] | list[str], radius: float = MAP_RADIUS) -> DrivableMap:
-        kept = [p for p in polygons if p.layer != "ROADBLOCK_CONNECTOR"]
-        geoms = _polygons(kept)
+    def build_many(cls, scenes_polygons: list[tuple[MapPolygon, ...] | list[MapPolygon]], centers_xy: np.ndarray,
+                   routes: list[tuple[str, ...] | list[str]], radius: float = MAP_RADIUS) -> list[DrivableMap]:
+        """:meth:`build` for many scenes: every scene's polygons made, tested against its patch, prepared
+        and measured in one shapely call each."""
+        kept = [[p for p in ps if p.layer != "ROADBLOCK_CONNECTOR"] for ps in scenes_polygons]
+        flat = [p for ps in kept for p in ps]
+        geoms = _polygons(flat)
+        owner = np.repeat(np.arange(len(kept)), [len(ps) for ps in kept])
         if len(geoms):
-            cx, cy = center_xy
-            patch = shapely.box(cx - radius, cy - radius, cx + radius, cy + radius)
-            near = shapely.intersects(geoms, patch)
-            kept = [p for p, n in zip(kept, near) if n]
-            geoms = geoms[near]
+            c = np.asarray(centers_xy, dtype=np.float64).reshape(-1, 2)
+            patches = shapely.box(c[:, 0] - radius, c[:, 1] - radius, c[:, 0] + radius, c[:, 1] + radius)
+            near = shapely.intersects(geoms, patches[owner])
+            shapely.prepare(geoms[near])
+            bounds = np.full((len(geoms), 4), np.nan)
+            bounds[near] = shapely.bounds(geoms[near]).reshape(-1, 4)
+        else:
+            near = np.zeros(0, dtype=bool)
+            bounds = np.empty((0, 4))
+        out, start = [], 0
+        for ps, route in zip(kept, routes):
+            sl = slice(start, start + len(ps))
+            start += len(ps)
+            sel = near[sl]
+            out.append(cls._of(
+                [p for p, n in zip(ps, sel) if n], geoms[sl][sel], route, bounds[sl][sel]))
+        return out
+
+    @classmethod
+    def _of(cls, kept: list[MapPolygon], geoms: np.ndarray, route_lane_ids, bounds: np.ndarray | None = None
+            ) -> DrivableMap:
         layers = [p.layer for p in kept]
         tokens = [p.id for p in kept]
         route = set(route_lane_ids)
@@ -54,12 +76,19 @@ class DrivableMap:
             drivable_idx=np.array([i for i, l in enumerate(layers) if l in DRIVABLE_LAYERS], dtype=np.int64),
             on_route_idx=np.array([i for i in lane_idx if tokens[i] in route], dtype=np.int64),
             intersection_idx=np.array([i for i, l in enumerate(layers) if l == "INTERSECTION"], dtype=np.int64),
+            bounds=bounds,
         )
 
+    @classmethod
+    def build(cls, polygons: tuple[MapPolygon, ...] | list[MapPolygon], center_xy: tuple[float, float],
+              route_lane_ids: tuple[str, ...] | list[str], radius: float = MAP_RADIUS) -> DrivableMap:
+        return cls.build_many([polygons], np.array([center_xy], dtype=np.float64), [route_lane_ids], radius)[0]
+
     def __post_init__(self) -> None:
-        shapely.prepare(self.geometries)
         n = len(self.geometries)
-        self.bounds = shapely.bounds(self.geometries).reshape(n, 4)  # (n, 4) minx, miny, maxx, maxy
+        if self.bounds is None:
+            shapely.prepare(self.geometries)
+            self.bounds = shapely.bounds(self.geometries).reshape(n, 4)
         self.is_lane, self.is_drivable, self.is_route, self.is_intersection = (
             _flags(n, idx) for idx in (self.lane_idx, self.drivable_idx, self.on_route_idx, self.intersection_idx))
 

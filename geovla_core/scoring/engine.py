@@ -28,7 +28,7 @@ from .metrics.ttc import projected_rings
 from .observation import Observation
 from .scene import ScoringScene
 from .simulation import simulate
-from .trajectory import initial_state_array
+from .trajectory import initial_state_arrays
 
 
 @dataclass
@@ -81,16 +81,23 @@ class PreparedScene:
 
     @classmethod
     def build(cls, scene: ScoringScene) -> PreparedScene:
-        init = initial_state_array(scene.ego)
-        e = scene.ego
-        center = (e.x + C.REAR_AXLE_TO_CENTER * np.cos(e.heading), e.y + C.REAR_AXLE_TO_CENTER * np.sin(e.heading))
-        return cls(
-            scene=scene,
-            initial_state=init,
-            drivable=DrivableMap.build(scene.polygons, center, scene.route_lane_ids),
-            observation=Observation.from_tracks(scene.tracks),
-            centerline=shapely.LineString(scene.centerline[:, :2]),
-        )
+        return cls.build_many([scene])[0]
+
+    @classmethod
+    def build_many(cls, scenes: list[ScoringScene]) -> list[PreparedScene]:
+        """:meth:`build` for many scenes, each step one numpy / shapely call over all of them."""
+        if not scenes:
+            return []
+        inits = initial_state_arrays([s.ego for s in scenes])
+        ego = np.array([(s.ego.x, s.ego.y, s.ego.heading) for s in scenes], dtype=np.float64)
+        centers = np.stack([ego[:, 0] + C.REAR_AXLE_TO_CENTER * np.cos(ego[:, 2]),
+                            ego[:, 1] + C.REAR_AXLE_TO_CENTER * np.sin(ego[:, 2])], axis=1)
+        maps = DrivableMap.build_many([s.polygons for s in scenes], centers, [s.route_lane_ids for s in scenes])
+        observations = Observation.from_tracks_many([s.tracks for s in scenes])
+        lines = shapely.linestrings(np.concatenate([s.centerline[:, :2] for s in scenes]),
+                                    indices=np.repeat(np.arange(len(scenes)), [len(s.centerline) for s in scenes]))
+        return [cls(scene=s, initial_state=i, drivable=m, observation=o, centerline=c)
+                for s, i, m, o, c in zip(scenes, inits, maps, observations, lines)]
 
 
 def evaluate_proposals(prepared: PreparedScene, proposal_states: np.ndarray) -> ProposalMetrics:

@@ -31,7 +31,7 @@ from .reference_planner import plan_references
 from .results import PDMSResult, SceneScore
 from .scene import ScoringScene
 from .simulation import simulate
-from .trajectory import agent_proposal_states, reference_proposal_states
+from .trajectory import agent_proposal_states_many, reference_proposal_states, reference_proposal_states_many
 
 _MEMO_SIZE = 1024
 _REF_FIELDS = ("nc", "dac", "ddc", "ttc", "comfort", "progress_raw", "collision_step", "ttc_step")
@@ -149,8 +149,8 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
         reason = str(exc) if isinstance(exc, (PredictionError, ScoringError)) else f"{type(exc).__name__}: {exc}"
         results[k] = SceneScore.invalid(jobs[k].scene.token, reason)
 
-    # 1. predictions -> proposal states; prepared scenes and cached references
-    live: dict[int, tuple] = {}  # k -> (fingerprint, prepared, reference metrics or None, agent proposal)
+    # 1. predictions -> proposal states; prepared scenes and cached references (batched over the chunk)
+    parsed: dict[int, tuple] = {}  # k -> (trajectory, remembered prepared scene or None, reference, fingerprint)
     for k, job in enumerate(jobs):
         token = job.scene.token
         if job.prediction is None:
@@ -158,28 +158,42 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
             continue
         try:
             traj = as_trajectory(job.prediction, where=f"prediction for {token}")
-            proposal = agent_proposal_states(job.scene.ego, traj.poses, traj.interval_s)
             prepared, ref, fp = _recall(memo, job.scene)
             if fp is None and cache is not None:
                 fp = scene_fingerprint(job.scene)
-            prepared = prepared or PreparedScene.build(job.scene)
-            if ref is None and cache is not None:
-                cached = cache.get(token, fp)
-                ref = _reference_from_arrays(cached) if cached is not None else None
-            live[k] = (fp, prepared, ref, proposal)
+            parsed[k] = (traj, prepared, ref, fp)
         except Exception as exc:  # noqa: BLE001 - a scene that cannot be scored is counted, never dropped
             fail(k, exc)
 
+    def prepare(ks: list[int]) -> dict[int, tuple]:
+        proposals = agent_proposal_states_many([jobs[k].scene.ego for k in ks], [parsed[k][0].poses for k in ks],
+                                               [parsed[k][0].interval_s for k in ks])
+        new = [k for k in ks if parsed[k][1] is None]
+        built = dict(zip(new, PreparedScene.build_many([jobs[k].scene for k in new])))
+        return {k: (built[k] if k in built else parsed[k][1], p) for k, p in zip(ks, proposals)}
+
+    live: dict[int, tuple] = {}  # k -> (fingerprint, prepared, reference metrics or None, agent proposal)
+    for k, (prepared, proposal) in _isolated(prepare, list(parsed), fail).items():
+        _, _, ref, fp = parsed[k]
+        try:
+            if ref is None and cache is not None:
+                cached = cache.get(jobs[k].scene.token, fp)
+                ref = _reference_from_arrays(cached) if cached is not None else None
+            live[k] = (fp, prepared, ref, proposal)
+        except Exception as exc:  # noqa: BLE001
+            fail(k, exc)
+    live = dict(sorted(live.items()))
+
     # 2. reference inputs for scenes without a cached reference (given, or planned in one batch)
-    ref_inputs: dict[int, np.ndarray] = {}
-    to_plan = []
-    for k, (_, prepared, ref, _) in live.items():
-        if ref is not None:
-            continue
-        if prepared.scene.reference_trajectory is not None:
-            ref_inputs[k] = reference_proposal_states(prepared.scene.ego, prepared.scene.reference_trajectory)
-        else:
-            to_plan.append(k)
+    given = [k for k, (_, p, ref, _) in live.items() if ref is None and p.scene.reference_trajectory is not None]
+    to_plan = [k for k, (_, p, ref, _) in live.items() if ref is None and p.scene.reference_trajectory is None]
+    ref_inputs: dict[int, np.ndarray] = _isolated(
+        lambda ks: dict(zip(ks, reference_proposal_states_many([live[k][1].scene.ego for k in ks],
+                                                               [live[k][1].scene.reference_trajectory for k in ks]))),
+        given, fail)
+    for k in given:
+        if k not in ref_inputs:
+            live.pop(k)
     planned = _isolated(lambda ks: dict(zip(ks, _plan_references([live[k][1] for k in ks], planner))),
                         to_plan, fail)
     ref_inputs.update(planned)

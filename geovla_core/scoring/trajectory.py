@@ -119,3 +119,103 @@ def reference_proposal_states(ego, reference: np.ndarray) -> np.ndarray:
     extra = min(reference.shape[1] - 3, 5)  # optional vx, vy, ax, ay, steering angle
     linear[:, 2:2 + extra] = reference[:, 3:3 + extra]
     return interpolate_states(times, linear, reference[:, 2], ego.time_us)
+
+
+# Batched forms for many scenes at once (one numpy call per step instead of one per scene). Every operation
+# is the elementwise operation of the single-scene functions above, applied along a leading scene axis, so
+# the states are bit for bit the same.
+
+
+def _interp_linear_rows(x: np.ndarray, y: np.ndarray, x_new: np.ndarray) -> np.ndarray:
+    """:func:`_interp_linear` per row: ``x`` ``(S, n)`` increasing, ``y`` ``(S, n, d)``, ``x_new`` ``(S, m)``."""
+    idx = (x[:, None, :] < x_new[:, :, None]).sum(axis=-1).clip(1, x.shape[1] - 1)  # searchsorted, side left
+    lo, hi = idx - 1, idx
+    xl, xh = np.take_along_axis(x, lo, 1), np.take_along_axis(x, hi, 1)
+    yl, yh = np.take_along_axis(y, lo[..., None], 1), np.take_along_axis(y, hi[..., None], 1)
+    slope = (yh - yl) / (xh - xl)[..., None]
+    return slope * (x_new - xl)[..., None] + yl
+
+
+def _interpolate_rows(times_us: np.ndarray, linear: np.ndarray, headings: np.ndarray, t0_us: np.ndarray) -> np.ndarray:
+    """:func:`interpolate_states` for ``S`` scenes: ``times_us`` ``(S, n)``, ``linear`` ``(S, n, 7)``,
+    ``headings`` ``(S, n)``, ``t0_us`` ``(S,)`` -> ``(S, 41, 11)``."""
+    times_s = np.arange(0.0, NUM_POSES * DT + DT, DT)[None, :] + t0_us[:, None] * 1e-6
+    query = np.clip((times_s * 1e6).astype(np.int64), times_us[:, :1], times_us[:, -1:])
+    lin = _interp_linear_rows(times_us, linear, query)
+    ang = principal_value(_interp_linear_rows(times_us, np.unwrap(headings, axis=1)[..., None], query))[..., 0]
+    out = np.zeros(query.shape + (STATE_SIZE,))
+    out[..., X], out[..., Y] = rear_axle_roundtrip(lin[..., 0], lin[..., 1], ang)
+    out[..., HEADING] = ang
+    out[..., VX:STEER + 1] = lin[..., 2:7]
+    return out
+
+
+def initial_state_arrays(egos) -> np.ndarray:
+    """:func:`initial_state_array` of many egos, ``(S, 11)``."""
+    e = np.array([(g.x, g.y, g.heading, g.vx, g.vy, g.ax, g.ay, g.tire_steering_angle, g.tire_steering_rate,
+                   g.angular_velocity, g.angular_acceleration) for g in egos], dtype=np.float64).reshape(-1, 11)
+    e[:, 0], e[:, 1] = rear_axle_roundtrip(e[:, 0], e[:, 1], e[:, 2])
+    return e
+
+
+def _relative_to_absolute_rows(origin: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """:func:`relative_to_absolute` for ``S`` scenes: ``origin`` ``(S, 3)``, ``poses`` ``(S, n, 3)``."""
+    def mats(p: np.ndarray) -> np.ndarray:
+        m = np.zeros(p.shape[:-1] + (3, 3))
+        c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
+        m[..., 0, 0], m[..., 0, 1], m[..., 0, 2] = c, -s, p[..., 0]
+        m[..., 1, 0], m[..., 1, 1], m[..., 1, 2] = s, c, p[..., 1]
+        m[..., 2, 2] = 1.0
+        return m
+
+    absolute = mats(origin)[:, None] @ mats(poses)
+    return np.stack([absolute[..., 0, 2], absolute[..., 1, 2], np.arctan2(absolute[..., 1, 0], absolute[..., 0, 0])],
+                    axis=-1)
+
+
+def agent_proposal_states_many(egos, poses: list[np.ndarray], intervals: list[float]) -> list[np.ndarray]:
+    """:func:`agent_proposal_states` of many scenes; scenes with the same number of poses and interval are
+    converted together."""
+    out: list[np.ndarray | None] = [None] * len(poses)
+    groups: dict[tuple[int, float], list[int]] = {}
+    for i, (p, dt) in enumerate(zip(poses, intervals)):
+        groups.setdefault((len(p), float(dt)), []).append(i)
+    inits = initial_state_arrays(egos)
+    t0 = np.array([g.time_us for g in egos], dtype=np.int64)
+    for (m, interval_s), idx in groups.items():
+        init, t0_us = inits[idx], t0[idx]
+        p = np.stack([np.asarray(poses[i], dtype=np.float64) for i in idx])
+        steps = np.arange(0.0, m * interval_s, interval_s) + interval_s
+        timesteps = steps[None, :] + (t0_us * 1e-6)[:, None]
+        n = min(steps.shape[0], m)  # zip() in NAVSIM truncates to the shorter
+        absolute = _relative_to_absolute_rows(init[:, :3], p[:, :n])
+        ax_, ay_ = rear_axle_roundtrip(absolute[..., 0], absolute[..., 1], absolute[..., 2])
+        times = np.concatenate([t0_us[:, None], (timesteps[:, :n] * 1e6).astype(np.int64)], axis=1)
+        linear = np.zeros((len(idx), n + 1, 7))
+        linear[:, 0] = init[:, [X, Y, VX, VY, AX, AY, STEER]]
+        linear[:, 1:, 0], linear[:, 1:, 1] = ax_, ay_
+        headings = np.concatenate([init[:, HEADING, None], absolute[..., 2]], axis=1)
+        for i, states in zip(idx, _interpolate_rows(times, linear, headings, t0_us)):
+            out[i] = states
+    return out
+
+
+def reference_proposal_states_many(egos, references: list[np.ndarray]) -> list[np.ndarray]:
+    """:func:`reference_proposal_states` of many scenes (grouped by the references' shape)."""
+    out: list[np.ndarray | None] = [None] * len(references)
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for i, r in enumerate(references):
+        groups.setdefault(np.shape(r), []).append(i)
+    t0 = np.array([g.time_us for g in egos], dtype=np.int64)
+    for shape, idx in groups.items():
+        ref = np.stack([np.asarray(references[i], dtype=np.float64) for i in idx])
+        n = shape[0]
+        times = t0[idx, None] + np.arange(n, dtype=np.int64)[None, :] * int(DT * 1e6)
+        x, y = rear_axle_roundtrip(ref[..., 0], ref[..., 1], ref[..., 2])
+        linear = np.zeros((len(idx), n, 7))
+        linear[..., 0], linear[..., 1] = x, y
+        extra = min(shape[1] - 3, 5)
+        linear[..., 2:2 + extra] = ref[..., 3:3 + extra]
+        for i, states in zip(idx, _interpolate_rows(times, linear, ref[..., 2], t0[idx])):
+            out[i] = states
+    return out

@@ -73,16 +73,17 @@ def test_a_failing_batch_stage_is_pinned_on_its_scene(seventy, monkeypatch, chun
         return real(states, coords, rings, areas, obs)
 
     victim_obs = [None]
-    real_build = engine.PreparedScene.build
+    real_build = engine.PreparedScene.build_many
 
-    def build(scene):
-        p = real_build(scene)
-        if scene.token == victim.token:
-            victim_obs[0] = p.observation
-        return p
+    def build_many(scenes):
+        built = real_build(scenes)
+        for s, p in zip(scenes, built):
+            if s.token == victim.token:
+                victim_obs[0] = p.observation
+        return built
 
     monkeypatch.setattr(engine, "no_at_fault_collisions", flaky)
-    monkeypatch.setattr(engine.PreparedScene, "build", staticmethod(build))
+    monkeypatch.setattr(engine.PreparedScene, "build_many", staticmethod(build_many))
     result = PDMScorer(chunk_size=chunk_size).score(scenes, preds)
     invalid = {s.token: s.reason for s in result.scenes if not s.valid}
     assert invalid == {victim.token: "RuntimeError: injected GEOS failure"}

@@ -31,18 +31,20 @@ class CollisionResult:
     contacts: list[list[dict]] = field(default_factory=list)  # per proposal: {step, token, type, at_fault}
 
 
-def classify(state: np.ndarray, coords: np.ndarray, obs: Observation, entry: int) -> str:
-    """The collision type of one ego/object contact (``get_collision_type``)."""
+def classify(state: np.ndarray, coords: np.ndarray, obs: Observation, entry: int,
+             centroid: np.ndarray | None = None) -> str:
+    """The collision type of one ego/object contact (``get_collision_type``); ``centroid``: the object
+    polygon's centroid when already looked up."""
     if float(np.hypot(state[3], state[4])) <= COLLISION_STOPPED_SPEED_THRESHOLD:
         return STOPPED_EGO
     track = obs.entry_track[entry]
     if not obs.is_agent[track] or obs.first_speed[track] <= COLLISION_STOPPED_SPEED_THRESHOLD:
         return STOPPED_TRACK
-    cx, cy = obs.entry_centroids[entry]
+    cx, cy = obs.centroids_of([entry])[0] if centroid is None else centroid
     if is_behind(relative_angle(state[0], state[1], state[2], cx, cy)):
         return REAR
     front = shapely.LineString([coords[FRONT_LEFT], coords[FRONT_RIGHT]])
-    if shapely.intersects(front, obs.entry_polygons[entry]):
+    if shapely.intersects(front, obs.polygons_of([entry])[0]):
         return FRONT
     return LATERAL
 
@@ -60,13 +62,14 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, ego_rings: np
     if len(inp) == 0:
         return CollisionResult(scores, first, contacts)
     order = np.lexsort((ent, inp // t, inp % t))  # by step, then proposal
+    centroids = obs.centroids_of(ent)  # every hit's object centroid in one call
     ignored: list[set[int]] = [set() for _ in range(b)]
     for i in order:
         p, step, e = int(inp[i] // t), int(inp[i] % t), int(ent[i])
         track = int(obs.entry_track[e])
         if track in ignored[p]:
             continue
-        kind = classify(states[p, step], coords[p, step], obs, e)
+        kind = classify(states[p, step], coords[p, step], obs, e, centroids[i])
         in_bad_area = bool(areas[p, step, MULTIPLE_LANES] or areas[p, step, NON_DRIVABLE_AREA])
         at_fault = kind in (FRONT, STOPPED_TRACK) or (kind == LATERAL and in_bad_area)
         contacts[p].append({"step": step, "token": obs.tokens[track], "type": kind, "at_fault": at_fault})

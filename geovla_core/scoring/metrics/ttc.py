@@ -72,7 +72,7 @@ def time_to_collision(states: np.ndarray, coords: np.ndarray, areas: np.ndarray,
     _, first_hit = np.unique(p * len(obs.tokens) + track, return_index=True)
     p, step, ent = p[first_hit], step[first_hit], ent[first_hit]
     st = states[p, step]
-    angle = relative_angles(st[:, 0], st[:, 1], st[:, 2], obs.entry_centroids[ent, 0], obs.entry_centroids[ent, 1])
+    angle = relative_angles(st[:, 0], st[:, 1], st[:, 2], *obs.centroids_of(ent).T)
     risky = areas[p, step, MULTIPLE_LANES] | areas[p, step, NON_DRIVABLE_AREA] | in_intersection[p, step]
     violation = (angle < _AHEAD) | (risky & ~(angle > _BEHIND))
     scores[p[violation]] = 0.0
