@@ -166,7 +166,8 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
 
     cache: FeatureCache | None = None
     cache_build_s = None
-    if cfg.cache.enabled:
+    # the cache holds F only; a decoder that runs the backbone's LLM on the prompt (needs_lm_inputs) reads more
+    if cfg.cache.enabled and not getattr(decoder, "needs_lm_inputs", False):
         cache_dir = Path(cfg.cache.dir) if cfg.cache.dir else out / "feature_cache"
         key = f"{_backbone_key(before)}:{ctx.data_key}"
         cache = open_if_valid(cache_dir, key) if cfg.cache.reuse else None

@@ -54,6 +54,9 @@ class DynVLAConfig(DecoderConfig):
     dynamics_queries: int = 4
     dynamics_fit_steps: int = 300
     dynamics_fitted: bool = False
+    # DynVLA decodes with the VLM itself: the backbone's LLM continues the prompt with these tokens as new rows
+    # of its vocabulary (needs a backbone offering geovla_core.LanguageModelBackbone); off: the separate decoder
+    decode_with_backbone: bool = False
     action_loss_weight: float = 1.0  # SFT loss = CE(dynamics) + action_loss_weight * CE(actions)
     # inputs scaling for the conditioning MLPs (metres, m/s)
     history_scale: float = 10.0
@@ -96,7 +99,7 @@ class DynVLAConfig(DecoderConfig):
                 raise ConfigError(f"dynvla config field '{name}' must be a positive integer, got {getattr(self, name)!r}")
         if not float(self.action_loss_weight) > 0:
             raise ConfigError(f"dynvla config field 'action_loss_weight' must be positive, got {self.action_loss_weight!r}")
-        for name in ("fit_on_train", "bpe", "cv_prefix", "dynamics_fitted"):
+        for name in ("fit_on_train", "bpe", "cv_prefix", "dynamics_fitted", "decode_with_backbone"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"dynvla config field '{name}' must be true or false, got {getattr(self, name)!r}")
         if self.vocab_size < 2 * self.max_coefficient + 1:
@@ -116,9 +119,9 @@ class DynVLAConfig(DecoderConfig):
         32 layers, 32 heads, SwiGLU width 14336), FAST with quantile normalisation, scale 10 and 2048 BPE
         tokens, no constant-velocity symbols, 2 x (4 ego + 4 environment) dynamics tokens before the actions.
 
-        In DynVLA the VLM itself decodes these tokens. geovla keeps a separate decoder because Geo-VLA's
-        stage 2 trains the decoder alone on a frozen, geometry-adapted backbone: decoding with the VLM would
-        make stage 2 train (or LoRA) the backbone's language model and so undo that separation; the
-        backbone contract also exposes hidden states only, not an LM head to extend with action tokens.
+        In DynVLA the VLM itself decodes these tokens: ``decode_with_backbone=True`` does that (the
+        backbone's LLM continues the prompt, the tokens are new rows of its vocabulary, stage 2 trains only
+        those rows and the conditioning MLPs). The preset keeps the separate decoder by default; the
+        plugin README says how the two differ.
         """
         return cls.from_preset("original", overrides)

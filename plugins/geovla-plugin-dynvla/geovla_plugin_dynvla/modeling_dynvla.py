@@ -13,6 +13,16 @@ the same outputs as recomputing the whole sequence every step).
 
 The layers are pre-norm: LayerNorm + GELU feed-forward by default, RMSNorm + SwiGLU
 (``ffn_type="swiglu"``, ``ffn_dim`` the SwiGLU width as in Llama/Emu3) in the original preset.
+
+With ``decode_with_backbone`` the VLM itself decodes, as in DynVLA (and openpi's pi0-FAST): the backbone's
+LLM continues the prompt's own sequence (``BackboneOutput.lm_inputs``, image and prompt tokens) with the
+conditioning prefix and the token sequence above, through its own layers, final norm and rotary positions,
+with its key/value cache. The action, special and dynamics tokens are new rows of the LLM's vocabulary:
+id ``lm_vocab_size + i`` for this decoder's token ``i``, its input embedding and LM-head row held here
+(``embed_rows``, ``head_rows``) so that the backbone's own weights stay untouched (Geo-VLA's stage 2 trains
+only the decoder's parameters psi: these rows and the conditioning MLPs). The training loss is the
+cross-entropy over the whole extended vocabulary (the backbone's frozen LM-head rows included); decoding
+masks the backbone's rows (no text token is ever allowed), which equals computing only the new rows' logits.
 """
 
 from __future__ import annotations
@@ -22,7 +32,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from geovla_core import BackboneOutput, ValidationError
+from geovla_core import BackboneOutput, ValidationError, require_lm_decoding
 
 from .configuration_dynvla import DynVLAConfig
 from .processing_dynvla import FASTActionTokenizer, cot_sequence
@@ -117,11 +127,25 @@ def _scenes_of(dataset):
         yield scene
 
 
+class _LMMemory:
+    """What the backbone's LLM continues (``decode_with_backbone``): the prompt's input sequence, its mask and
+    each sample's prompt length (the first continuation position: prompts are right-padded)."""
+
+    def __init__(self, inputs: torch.Tensor, mask: torch.Tensor) -> None:
+        self.inputs, self.mask = inputs, mask.long()
+        self.lengths = self.mask.sum(1)
+
+    def repeat(self, group: int) -> "_LMMemory":
+        return _LMMemory(self.inputs.repeat_interleave(group, 0), self.mask.repeat_interleave(group, 0))
+
+
 class DynVLADecoder(nn.Module):
     """``ActionDecoder`` over FAST tokens. ``feature_dim`` is the backbone's ``hidden_size`` (d_h).
 
     Besides the contract it offers ``fit_to_targets`` (stage 2 fits the tokenizer on its training split)
     and, for RL, ``rl_sample`` / ``rl_log_prob`` (per-token log-probabilities of sampled action tokens).
+    With ``config.decode_with_backbone`` it decodes with the backbone's LLM (:meth:`attach_backbone`, done by
+    the planner): psi is then ``embed_rows``, ``head_rows`` and the conditioning MLPs.
     """
 
     def __init__(self, config: DynVLAConfig, feature_dim: int, tokenizer: FASTActionTokenizer | None = None):
@@ -138,13 +162,23 @@ class DynVLADecoder(nn.Module):
         self.max_action_tokens = config.num_coefficients  # worst case: one token per coefficient
         self.prefix_len = 5 if config.cv_prefix else 3
         self.dyn_len = self.n_dyn + 2 if self.n_dyn else 0  # <BOD> codes <EOD>
-        d = config.d_model
-        self.feature_proj = nn.Sequential(nn.Linear(self.feature_dim, d), nn.LayerNorm(d))
+        self.vlm = bool(config.decode_with_backbone)
+        self.__dict__["_backbone"] = None  # decode_with_backbone: the backbone (not a submodule: never trained here)
+        d = self.feature_dim if self.vlm else config.d_model
+        if not self.vlm:
+            self.feature_proj = nn.Sequential(nn.Linear(self.feature_dim, d), nn.LayerNorm(d))
         self.history_mlp = _mlp(config.history_len * 3, d)
         self.state_mlp = _mlp(4, d)
         self.command_emb = nn.Embedding(4, d)
-        self.token_emb = nn.Embedding(self.total_vocab, d)
-        self.pos_emb = nn.Embedding(self.prefix_len + self.dyn_len + 1 + self.max_action_tokens + 1, d)
+        if self.vlm:
+            # the new vocabulary rows (input embedding, LM head), N(0, d^-1/2) like the tiny LLMs' own rows
+            self.embed_rows = nn.Embedding(self.total_vocab, d)
+            self.head_rows = nn.Linear(d, self.total_vocab, bias=False)
+            nn.init.normal_(self.embed_rows.weight, std=d ** -0.5)
+            nn.init.normal_(self.head_rows.weight, std=d ** -0.5)
+        else:
+            self.token_emb = nn.Embedding(self.total_vocab, d)
+            self.pos_emb = nn.Embedding(self.prefix_len + self.dyn_len + 1 + self.max_action_tokens + 1, d)
         self.dynamics_tokenizer = None
         self.last_dynamics: torch.Tensor | None = None  # the dynamics codes of the last decode_tokens call
         if self.n_dyn:
@@ -152,15 +186,91 @@ class DynVLADecoder(nn.Module):
 
             self.dynamics_tokenizer = DynamicsTokenizer(DynamicsTokenizerConfig(queries=q, codes=codes))
             self.dynamics_tokenizer.requires_grad_(False)  # fitted on its own (fit_to_dataset), then fixed
-        self.layers = nn.ModuleList(DecoderLayer(config) for _ in range(config.num_layers))
-        self.norm = nn.RMSNorm(d, eps=1e-6) if config.ffn_type == "swiglu" else nn.LayerNorm(d)
-        # tied input/output embeddings (as in the LMs DynVLA builds on): logits = token_emb(h) + lm_bias. (A bias
-        # of its own rather than a shared nn.Linear: safetensors refuses tensors shared between two keys.)
-        self.lm_bias = nn.Parameter(torch.zeros(self.total_vocab))
-        nn.init.normal_(self.token_emb.weight, std=d ** -0.5)  # unit-scale logits at init (N(0, 1) rows give ~sqrt(d))
+        if not self.vlm:
+            self.layers = nn.ModuleList(DecoderLayer(config) for _ in range(config.num_layers))
+            self.norm = nn.RMSNorm(d, eps=1e-6) if config.ffn_type == "swiglu" else nn.LayerNorm(d)
+            # tied input/output embeddings (as in the LMs DynVLA builds on): logits = token_emb(h) + lm_bias. (A
+            # bias of its own rather than a shared nn.Linear: safetensors refuses tensors shared between two keys.)
+            self.lm_bias = nn.Parameter(torch.zeros(self.total_vocab))
+            nn.init.normal_(self.token_emb.weight, std=d ** -0.5)  # unit-scale logits (N(0, 1) rows give ~sqrt(d))
         self.register_buffer("token_len", torch.zeros(self.total_vocab, dtype=torch.long), persistent=False)
         self.register_buffer("is_action", torch.zeros(self.total_vocab, dtype=torch.bool), persistent=False)
         self._set_tokenizer(tokenizer or FASTActionTokenizer(config))
+
+    # ------------------------------------------------------------ VLM decoding
+    def attach_backbone(self, backbone) -> None:
+        """Decode with ``backbone``'s LLM (``decode_with_backbone``); it must offer
+        :class:`geovla_core.LanguageModelBackbone`. The backbone is referenced, not owned: its weights are
+        neither in this decoder's parameters nor in its saved state."""
+        self.__dict__["_backbone"] = require_lm_decoding(backbone, "decode_with_backbone", "dynvla")
+
+    @property
+    def backbone_lm(self):
+        if self._backbone is None:
+            raise ValidationError("dynvla decode_with_backbone: no backbone attached; build the decoder through "
+                                  "DynVLAPlanner (or call decoder.attach_backbone(backbone))")
+        return self._backbone
+
+    @property
+    def needs_lm_inputs(self) -> bool:
+        """Whether the decoder reads ``BackboneOutput.lm_inputs`` (stage 2 then encodes instead of caching F)."""
+        return self.vlm
+
+    @property
+    def vocab_offset(self) -> int:
+        """Id of this decoder's token 0 in the backbone's (extended) vocabulary: ``lm_vocab_size``."""
+        return int(self.backbone_lm.lm_vocab_size) if self.vlm else 0
+
+    def vocabulary_ids(self, tokens: torch.Tensor) -> torch.Tensor:
+        """This decoder's token ids -> ids in the vocabulary the decoding model reads (the backbone's,
+        extended by these rows, with ``decode_with_backbone``; its own otherwise)."""
+        return tokens + self.vocab_offset
+
+    @property
+    def _device(self) -> torch.device:
+        return self.command_emb.weight.device
+
+    def _embed(self, ids: torch.Tensor) -> torch.Tensor:
+        return self.embed_rows(ids) if self.vlm else self.token_emb(ids)
+
+    def _lm_logits(self, x: torch.Tensor, start: int, memory: _LMMemory, cache: dict | None,
+                   full_vocab: bool) -> torch.Tensor:
+        """The backbone's LLM continuing the prompt with embeddings ``x`` at continuation offsets ``start ..``;
+        logits of the new rows (``full_vocab``: the backbone's rows first, then the new ones)."""
+        lm = self.backbone_lm
+        b, n = x.shape[:2]
+        past = None if cache is None else cache.get("past")
+        if start == 0 and past is not None:
+            raise ValidationError("dynvla: a key/value cache must start empty")
+        ones = torch.ones(b, start + n, dtype=memory.mask.dtype, device=x.device)
+        mask = torch.cat([memory.mask, ones], 1)
+        pos = memory.lengths[:, None] + torch.arange(start, start + n, device=x.device)
+        if start == 0:  # the prompt itself: its positions 0..K-1 (padding masked)
+            k = memory.inputs.shape[1]
+            x = torch.cat([memory.inputs.to(x.dtype), x], 1)
+            pos = torch.cat([torch.arange(k, device=x.device).expand(b, -1), pos], 1)
+        elif past is None:
+            raise ValidationError("dynvla: continuing at an offset needs the key/value cache of what came before")
+        hidden, past = lm.lm_forward(x, mask, pos, past_key_values=past, use_cache=cache is not None)
+        if cache is not None:
+            cache["past"] = past
+        hidden = hidden[:, -n:].to(self.head_rows.weight.dtype)
+        own = self.head_rows(hidden)
+        if not full_vocab:
+            return own
+        base = lm.lm_output_embeddings()(hidden.to(lm.lm_output_embeddings().weight.dtype))
+        return torch.cat([base.to(own.dtype), own], -1)
+
+    def _new_cache(self):
+        return {} if self.vlm else [{} for _ in self.layers]
+
+    def _forward(self, x: torch.Tensor, start: int, memory, cache=None, full_vocab: bool = False) -> torch.Tensor:
+        """Logits ``(B, L, V)`` of embedded inputs ``x`` at sequence offsets ``start ..`` (after the prompt with
+        ``decode_with_backbone``), extending ``cache`` when given."""
+        if self.vlm:
+            return self._lm_logits(x, start, memory, cache, full_vocab)
+        kv, mask = memory
+        return self._run(x, start, kv, mask, cache)
 
     def _set_tokenizer(self, tokenizer: FASTActionTokenizer) -> None:
         self.tokenizer = tokenizer
@@ -194,7 +304,7 @@ class DynVLADecoder(nn.Module):
         from .modeling_dynamics import fit_dynamics_tokenizer
         from .processing_dynamics import dynamics_targets
 
-        tok, device = self.dynamics_tokenizer, self.lm_bias.device
+        tok, device = self.dynamics_tokenizer, self._device
         data = dynamics_targets(_scenes_of(dataset), tuple(float(s) for s in range(self.config.dynamics_transitions + 1)),
                                 tok.config.image_size, tok.config.bev_size)
         data = {k: torch.from_numpy(v).to(device) for k, v in data.items()}
@@ -217,7 +327,7 @@ class DynVLADecoder(nn.Module):
         """``(V,)`` the ids allowed at dynamics position ``j``: its codebook's range."""
         q, c = self.config.dynamics_queries, self.config.dynamics_codes
         lo = self.dyn_base + (c if j % (2 * q) >= q else 0)
-        allowed = torch.zeros(self.total_vocab, dtype=torch.bool, device=self.lm_bias.device)
+        allowed = torch.zeros(self.total_vocab, dtype=torch.bool, device=self._device)
         allowed[lo:lo + c] = True
         return allowed
 
@@ -237,7 +347,7 @@ class DynVLADecoder(nn.Module):
         s = self.state_mlp(ego_state.float() / c.state_scale)
         parts = [torch.stack([h, s, self.command_emb(command.long())], 1)]
         if c.cv_prefix:
-            parts.append(self.token_emb(self.constant_velocity_symbols(ego_state)))  # (B, 2, d)
+            parts.append(self._embed(self.constant_velocity_symbols(ego_state)))  # (B, 2, d)
         return torch.cat(parts, 1)
 
     def constant_velocity_symbols(self, ego_state: torch.Tensor) -> torch.Tensor:
@@ -250,18 +360,27 @@ class DynVLADecoder(nn.Module):
         ids = [[self.tokenizer.symbol_id(int(v)) for v in row] for row in q]
         return torch.tensor(ids, dtype=torch.long, device=ego_state.device)
 
-    def _memory(self, features: BackboneOutput) -> tuple[list[tuple[torch.Tensor, torch.Tensor]], torch.Tensor]:
+    def _memory(self, features: BackboneOutput):
+        if self.vlm:
+            if features.lm_inputs is None:
+                raise ValidationError("dynvla decode_with_backbone needs the prompt's LLM input sequence "
+                                      "(BackboneOutput.lm_inputs) from the backbone's encode(); cached stage-2 "
+                                      "features do not hold it")
+            return _LMMemory(features.lm_inputs.to(self.embed_rows.weight.dtype), features.attention_mask)
         memory = self.feature_proj(features.hidden_states.to(self.token_emb.weight.dtype))
         mask = features.attention_mask.bool()[:, None, None, :]  # True where attended
         return [layer.cross_attn.kv(memory) for layer in self.layers], mask
 
     @staticmethod
-    def _repeat(memory: tuple, prefix: torch.Tensor, group: int) -> tuple:
-        kv, mask = memory
+    def _repeat(memory, prefix: torch.Tensor, group: int) -> tuple:
+        """``(memory, prefix)`` with each sample repeated ``group`` times (rows of a sample adjacent)."""
         if group == 1:
-            return kv, mask, prefix
+            return memory, prefix
+        if isinstance(memory, _LMMemory):
+            return memory.repeat(group), prefix.repeat_interleave(group, 0)
+        kv, mask = memory
         kv = [tuple(t.repeat_interleave(group, 0) for t in p) for p in kv]
-        return kv, mask.repeat_interleave(group, 0), prefix.repeat_interleave(group, 0)
+        return (kv, mask.repeat_interleave(group, 0)), prefix.repeat_interleave(group, 0)
 
     def _run(self, x: torch.Tensor, start: int, kv: list, mask: torch.Tensor, caches: list | None = None) -> torch.Tensor:
         """Logits ``(B, L, V)`` of embedded inputs ``x`` at positions ``start ..``."""
@@ -293,21 +412,25 @@ class DynVLADecoder(nn.Module):
         tokens, ``CE(dynamics codes, <EOD>, <BOA>) + action_loss_weight * CE(actions, <EOA>)``."""
         self._check(features, history)
         labels = self.target_tokens(target)
-        kv, mask = self._memory(features)
+        memory = self._memory(features)
         prefix = self._prefix(history, ego_state, command)
+        off = self.vocab_offset  # with decode_with_backbone: CE over the backbone's vocabulary and the new rows
+
+        def teacher_forced(inputs: torch.Tensor, targets: torch.Tensor, reduction: str = "mean") -> torch.Tensor:
+            logits = self._forward(torch.cat([prefix, self._embed(inputs)], 1), 0, memory, full_vocab=True)
+            return F.cross_entropy(logits[:, self.prefix_len:].transpose(1, 2), targets + off,
+                                   ignore_index=self.pad_id + off, reduction=reduction)
+
         if not self.n_dyn:
             boa = torch.full_like(labels[:, :1], self.boa_id)
-            inputs = torch.cat([boa, labels[:, :-1]], 1)  # teacher forcing; inputs under padded labels are ignored
-            logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)[:, self.prefix_len:]
-            return F.cross_entropy(logits.transpose(1, 2), labels, ignore_index=self.pad_id)
+            return teacher_forced(torch.cat([boa, labels[:, :-1]], 1), labels)  # inputs under padding are ignored
         if dynamics is None or dynamics.shape != (labels.shape[0], self.n_dyn):
             raise ValidationError(f"dynvla with dynamics tokens: loss needs dynamics targets (B, {self.n_dyn}) "
                                   f"(stage 2 gets them from fit_to_dataset), got "
                                   f"{None if dynamics is None else tuple(dynamics.shape)}")
         seq = cot_sequence(labels, dynamics, bod=self.bod_id, eod=self.eod_id, boa=self.boa_id)
         inputs, full = seq[:, :-1], seq[:, 1:]
-        logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)[:, self.prefix_len:]
-        ce = F.cross_entropy(logits.transpose(1, 2), full, ignore_index=self.pad_id, reduction="none")
+        ce = teacher_forced(inputs, full, reduction="none")
         k = self.n_dyn + 2
         real = full[:, k:].ne(self.pad_id).float()
         action = (ce[:, k:] * real).sum() / real.sum().clamp_min(1.0)
@@ -320,23 +443,23 @@ class DynVLADecoder(nn.Module):
         """``(B group, L)`` chosen ids: action tokens, then ``<EOA>``, then ``<PAD>`` (greedy, or sampled at
         temperature 1 from the constrained distribution with torch's global RNG)."""
         self._check(features, history)
-        kv, mask, prefix = self._repeat(self._memory(features), self._prefix(history, ego_state, command), group)
+        memory, prefix = self._repeat(self._memory(features), self._prefix(history, ego_state, command), group)
         b, device = prefix.shape[0], prefix.device
         remaining = torch.full((b,), self.config.num_coefficients, dtype=torch.long, device=device)
         done = torch.zeros(b, dtype=torch.bool, device=device)
-        caches = [{} for _ in self.layers] if use_cache else None
+        cache = self._new_cache() if use_cache else None
         inputs = torch.full((b, 1), self.bod_id if self.n_dyn else self.boa_id, dtype=torch.long, device=device)
 
         def feed(new: torch.Tensor) -> torch.Tensor:  # append ids (B, k); logits (B, V) after the last one
             nonlocal inputs
             inputs = torch.cat([inputs, new], 1)
             if use_cache:
-                out = self._run(self.token_emb(new), self.prefix_len + inputs.shape[1] - new.shape[1], kv, mask, caches)
+                out = self._forward(self._embed(new), self.prefix_len + inputs.shape[1] - new.shape[1], memory, cache)
             else:
-                out = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)
+                out = self._forward(torch.cat([prefix, self._embed(inputs)], 1), 0, memory)
             return out[:, -1].float()
 
-        logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask, caches)[:, -1].float()
+        logits = self._forward(torch.cat([prefix, self._embed(inputs)], 1), 0, memory, cache)[:, -1].float()
         dyn: list[torch.Tensor] = []
         for j in range(self.n_dyn):  # dynamics codes, each from its own codebook's range
             lj = logits.masked_fill(~self._dyn_allowed(j), float("-inf"))
@@ -393,7 +516,7 @@ class DynVLADecoder(nn.Module):
         """``(N, L)`` log-probabilities of ``tokens`` (``N`` a multiple of B) under the constrained sampling
         distribution; 0 at ``<PAD>`` positions."""
         group = tokens.shape[0] // history.shape[0]
-        kv, mask, prefix = self._repeat(self._memory(features), self._prefix(history, ego_state, command), group)
+        memory, prefix = self._repeat(self._memory(features), self._prefix(history, ego_state, command), group)
         lead = torch.full_like(tokens[:, :1], self.boa_id)
         if self.n_dyn:  # <BOD> codes <EOD> <BOA> as context; log-probabilities of the action tokens only
             dyn, tokens = tokens[:, : self.n_dyn], tokens[:, self.n_dyn:]
@@ -402,7 +525,7 @@ class DynVLADecoder(nn.Module):
                               torch.tensor([self.eod_id, self.boa_id], device=tokens.device).expand(b, -1)], 1)
         inputs = torch.cat([lead, tokens[:, :-1]], 1)
         inputs = inputs.masked_fill(inputs.eq(self.pad_id), self.eoa_id)  # never read: positions after <EOA>
-        logits = self._run(torch.cat([prefix, self.token_emb(inputs)], 1), 0, kv, mask)
+        logits = self._forward(torch.cat([prefix, self._embed(inputs)], 1), 0, memory)
         logits = logits[:, self.prefix_len + lead.shape[1] - 1:].float()
         real = ~tokens.eq(self.pad_id)
         used = torch.cumsum(torch.where(real, self.token_len[tokens], 0), 1)

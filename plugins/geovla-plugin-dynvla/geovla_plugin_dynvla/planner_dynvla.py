@@ -22,6 +22,16 @@ class DynVLAPlanner(PretrainedPlanner):
     default_backbone = {"backbone": "llava", "backbone_config": {"tiny": {"seed": 0}}}  # geovla-adapter-hf
     decoder: DynVLADecoder
 
+    def __init__(self, backbone, decoder: DynVLADecoder, prompt_builder=None) -> None:
+        super().__init__(backbone, decoder, prompt_builder)
+        if decoder.config.decode_with_backbone:  # the VLM decodes: the decoder runs this backbone's LLM
+            decoder.attach_backbone(backbone)
+
+    def __setattr__(self, name: str, value) -> None:
+        super().__setattr__(name, value)
+        if name == "backbone" and getattr(getattr(self, "decoder", None), "vlm", False):
+            self.decoder.attach_backbone(value)  # Phi* replaced the backbone (apply): decode with Phi*
+
     def extra_files(self) -> dict[str, bytes]:
         return {TOKENIZER_FILE: self.decoder.tokenizer.tokenizer.to_str().encode()}
 
