@@ -11,23 +11,108 @@
 * :func:`atomic_write_text` / :func:`atomic_file` do the same for one file (temporary sibling + rename).
 * Readers call :func:`check_complete`, which refuses a directory still carrying the marker (a
   build killed with SIGKILL, or a reader pointed at the temporary sibling), naming what is missing.
+* A writer killed with SIGKILL leaves its hidden sibling behind. Each sibling's name carries its writer
+  (``.NAME.partial-<host>-<pid>-<start>-<random>``: host name, process id, the process's start time where
+  the system tells it), so the next build of the same output removes the siblings of dead writers
+  (:func:`remove_stale_partials`): on this host, a writer whose process is gone (or whose pid now belongs
+  to a process started at another time) is dead; a live writer's sibling is never touched. Siblings of
+  writers on another host, and unnamed ones of older geovla versions, are removed only once older than
+  :data:`STALE_PARTIAL_AGE_S` (7 days).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
+import socket
+import time
 import uuid
 from pathlib import Path
 from typing import IO, Iterator, Sequence
 
 from .errors import DatasetError, OutputError
 
-__all__ = ["INCOMPLETE", "IMAGE_SUFFIXES", "AtomicDir", "atomic_dir", "atomic_file", "atomic_write_text",
-           "check_complete", "check_output_file", "prepare_target"]
+__all__ = ["INCOMPLETE", "IMAGE_SUFFIXES", "STALE_PARTIAL_AGE_S", "AtomicDir", "atomic_dir", "atomic_file",
+           "atomic_write_text", "check_complete", "check_output_file", "prepare_target", "remove_stale_partials"]
 
 INCOMPLETE = ".geovla-incomplete"
+#: a sibling whose writer cannot be checked (another host, an unnamed one) is stale after this long
+STALE_PARTIAL_AGE_S = 7 * 24 * 3600.0
+
+
+def _start_time(pid: int) -> str:
+    """The process's start time in clock ticks since boot (Linux ``/proc``), ``"0"`` where unknown."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[19].decode()
+    except (OSError, IndexError):
+        return "0"
+
+
+def _host() -> str:
+    return re.sub(r"[^A-Za-z0-9.]", "_", socket.gethostname()) or "host"
+
+
+def _writer_tag() -> str:
+    """``<host>-<pid>-<start time>-<random>``: who writes a temporary sibling (see :func:`remove_stale_partials`)."""
+    pid = os.getpid()
+    return f"{_host()}-{pid}-{_start_time(pid)}-{uuid.uuid4().hex[:8]}"
+
+
+def _writer_alive(pid: int, start: str) -> bool:
+    """Whether process ``pid`` of this host, started at ``start`` (``"0"``: not known), still runs."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: it exists
+        pass
+    now = _start_time(pid)
+    return start == "0" or now == "0" or now == start  # another start time: the pid was reused
+
+
+def remove_stale_partials(target: str | Path, kinds: Sequence[str] = ("partial", "old")) -> list[Path]:
+    """Remove the hidden siblings of ``target`` (``.NAME.partial-*``, and ``.NAME.old-*`` once ``target``
+    exists again) that writers killed before they finished left behind; returns what was removed.
+
+    Removed: a sibling of a dead writer of this host; one of another host, or without a writer in its name
+    (older geovla), when older than :data:`STALE_PARTIAL_AGE_S`. Kept: every sibling of a live writer."""
+    target = Path(target)
+    parent, name = target.parent, re.escape(target.name)
+    tagged = re.compile(rf"\.{name}\.({'|'.join(kinds)})-([A-Za-z0-9._]+)-(\d+)-(\d+)-[0-9a-f]{{8}}")
+    unnamed = re.compile(rf"\.{name}\.({'|'.join(kinds)})-[0-9a-f]{{8}}")
+    try:
+        entries = list(os.scandir(parent))
+    except OSError:
+        return []
+    host, removed = _host(), []
+    for entry in entries:
+        m, legacy = tagged.fullmatch(entry.name), unnamed.fullmatch(entry.name)
+        if not (m or legacy):
+            continue
+        kind = (m or legacy).group(1)
+        if kind == "old" and not target.exists():
+            continue  # the interrupted replacement's only copy of the earlier output: keep it
+        if m and m.group(2) == host:
+            stale = not _writer_alive(int(m.group(3)), m.group(4))
+        else:
+            try:
+                stale = time.time() - entry.stat(follow_symlinks=False).st_mtime > STALE_PARTIAL_AGE_S
+            except OSError:
+                continue
+        if not stale:
+            continue
+        path = Path(entry.path)
+        if entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                path.unlink()
+        if not os.path.lexists(path):
+            removed.append(path)
+    return removed
 
 
 def prepare_target(target: str | Path, *, overwrite: bool, owned: Sequence[str], what: str) -> bool:
@@ -61,7 +146,8 @@ class AtomicDir:
         self.replaces = prepare_target(self.target, overwrite=overwrite, owned=owned, what=what)
         try:
             self.target.parent.mkdir(parents=True, exist_ok=True)
-            self.path = self.target.parent / f".{self.target.name}.partial-{uuid.uuid4().hex[:8]}"
+            remove_stale_partials(self.target)
+            self.path = self.target.parent / f".{self.target.name}.partial-{_writer_tag()}"
             self.path.mkdir()
             (self.path / INCOMPLETE).write_text(f"an unfinished {what}; it is removed when the build ends\n")
         except OSError as exc:
@@ -78,7 +164,7 @@ class AtomicDir:
             if self.target.is_dir() and not any(self.target.iterdir()):
                 self.target.rmdir()
             else:
-                old = self.target.parent / f".{self.target.name}.old-{uuid.uuid4().hex[:8]}"
+                old = self.target.parent / f".{self.target.name}.old-{_writer_tag()}"
                 os.replace(self.target, old)
         try:
             os.replace(self.path, self.target)
@@ -119,7 +205,8 @@ def atomic_dir(target: str | Path, *, overwrite: bool = False, owned: Sequence[s
 def atomic_file(path: str | Path, mode: str = "w", **kwargs) -> Iterator[IO]:
     """Open a temporary sibling of ``path``; it replaces ``path`` only when the block ends without error."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.partial-{uuid.uuid4().hex[:8]}")
+    remove_stale_partials(path, ("partial",))
+    tmp = path.with_name(f".{path.name}.partial-{_writer_tag()}")
     try:
         fh = open(tmp, mode, **kwargs)
     except OSError as exc:
