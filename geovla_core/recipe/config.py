@@ -144,6 +144,8 @@ class CacheSettings:
     enabled: bool = False
     dir: str | None = None  # default: <output_dir>/feature_cache
     reuse: bool = True  # reuse a complete cache built for the same backbone weights and data
+    dtype: str = "float16"  # storage of F: float16, or int8 (absmax, float16 scales; 1/2 the bytes)
+    int8_scales: str = "token"  # int8 only: one scale per token, or per channel over each encode batch
 
 
 @dataclass
@@ -173,7 +175,9 @@ class Stage2Config:
                   (self.checkpoint_every >= 0, "checkpoint_every must be >= 0"),
                   (self.keep_checkpoints >= 1, "keep_checkpoints must be >= 1"),
                   (self.optim.lr > 0, "optim.lr must be positive"),
-                  (self.optim.grad_accum == 1, "optim.grad_accum is not supported in stage 2 (raise batch_size)")]
+                  (self.optim.grad_accum == 1, "optim.grad_accum is not supported in stage 2 (raise batch_size)"),
+                  (self.cache.dtype in ("float16", "int8"), "cache.dtype must be 'float16' or 'int8'"),
+                  (self.cache.int8_scales in ("token", "channel"), "cache.int8_scales must be 'token' or 'channel'")]
         problems = [msg for ok, msg in checks if not ok]
         if problems:
             raise ConfigError("invalid stage-2 config: " + "; ".join(problems))

@@ -170,20 +170,22 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
     if cfg.cache.enabled and not getattr(decoder, "needs_lm_inputs", False):
         cache_dir = Path(cfg.cache.dir) if cfg.cache.dir else out / "feature_cache"
         key = f"{_backbone_key(before)}:{ctx.data_key}"
-        cache = open_if_valid(cache_dir, key) if cfg.cache.reuse else None
+        storage = {"dtype": cfg.cache.dtype, "int8_scales": cfg.cache.int8_scales}
+        cache = open_if_valid(cache_dir, key, **storage) if cfg.cache.reuse else None
         if cache is None:
             t0 = time.perf_counter()
             step = cfg.encode_batch_size
             spans = [list(range(i, min(n, i + step))) for i in range(0, n, step)]
             with _progress(cfg.progress, n, "stage 2 cache") as bar:
                 cache = build_feature_cache(cache_dir, ((s, _encode(planner, dataset, ctx, s, device)) for s in spans),
-                                            n, int(backbone.hidden_size), key, on_batch=bar.update)
+                                            n, int(backbone.hidden_size), key, on_batch=bar.update, **storage)
             cache_build_s = time.perf_counter() - t0
 
     # a decoder-side option (geovla_core.variants) reads per-sample inputs besides F: computed once here
     side_fn = getattr(decoder, "side_inputs", None)
     side = side_fn([dataset[i] for i in range(n)]) if callable(side_fn) else None
 
+    feature_dtype = next(decoder.parameters()).dtype  # cached features are dequantised into the decoder's dtype
     per_epoch = math.ceil(n / cfg.batch_size)
     total = cfg.max_steps or cfg.epochs * per_epoch
     optimizer = build_optimizer(named, cfg.optim)
@@ -208,7 +210,7 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
                 order += rng.permutation(n).tolist()
             idx, order = order[: cfg.batch_size], order[cfg.batch_size:]
             t0 = time.perf_counter()
-            feats = cache.get(idx, device) if cache is not None else _encode(planner, dataset, ctx, idx, device)
+            feats = cache.get(idx, device, feature_dtype) if cache is not None else _encode(planner, dataset, ctx, idx, device)
             sel = torch.tensor(idx)
             if side is not None:
                 feats = dataclasses.replace(feats, side={k: v[sel].to(device) for k, v in side.items()})

@@ -1,4 +1,5 @@
-"""Stage 2: only the decoder trains, the backbone stays bitwise unchanged, the feature cache is exact to fp16."""
+"""Stage 2: only the decoder trains, the backbone stays bitwise unchanged, the feature cache is exact to its storage
+(float16 rounding; int8: tests/recipe/test_feature_cache.py), and cached training follows live training."""
 
 from __future__ import annotations
 
@@ -73,7 +74,7 @@ def test_only_the_decoder_trains_and_the_loss_falls(planner, data, tmp_path):
 
 
 def test_feature_cache_matches_live_features_and_is_reused(planner, data, tmp_path):
-    cfg = {**CFG, "max_steps": 3, "cache": {"enabled": True, "dir": str(tmp_path / "cache")}}
+    cfg = {**CFG, "max_steps": 3, "cache": {"enabled": True, "dir": str(tmp_path / "cache"), "dtype": "float16"}}
     first = finetune(planner, data, cfg, tmp_path / "a")
     cache = FeatureCache(tmp_path / "cache")
     assert len(cache) == len(data)
@@ -96,14 +97,27 @@ def test_feature_cache_matches_live_features_and_is_reused(planner, data, tmp_pa
     assert third.cache_build_s is not None
 
 
-def test_cached_and_live_training_agree(data, tmp_path):
+@pytest.mark.parametrize("storage", [{"dtype": "float16"}, {"dtype": "int8", "int8_scales": "token"},
+                                     {"dtype": "int8", "int8_scales": "channel"}])
+def test_cached_and_live_training_agree(data, tmp_path, storage):
     results = []
     for enabled in (False, True):
         torch.manual_seed(0)
         p = VLAPlanner(TinyBackbone(16), Decoder())
-        results.append(finetune(p, data, {**CFG, "epochs": 5, "cache": {"enabled": enabled}}, tmp_path / str(enabled)))
+        results.append(finetune(p, data, {**CFG, "epochs": 5, "cache": {"enabled": enabled, **storage}},
+                                tmp_path / str(enabled)))
     live, cached = ([r["loss"] for r in res.history] for res in results)
     np.testing.assert_allclose(cached, live, rtol=2e-2, atol=1e-3)
+
+
+def test_a_cache_stored_otherwise_than_asked_is_rebuilt(planner, data, tmp_path):
+    cfg = {**CFG, "max_steps": 1, "cache": {"enabled": True, "dir": str(tmp_path / "cache"), "dtype": "float16"}}
+    assert finetune(planner, data, cfg, tmp_path / "a").cache_build_s is not None
+    assert FeatureCache(tmp_path / "cache").storage == ("float16", None)
+    int8 = {**cfg, "cache": {**cfg["cache"], "dtype": "int8"}}
+    assert finetune(planner, data, int8, tmp_path / "b").cache_build_s is not None
+    assert FeatureCache(tmp_path / "cache").storage == ("int8", "token")
+    assert finetune(planner, data, int8, tmp_path / "c").cache_build_s is None  # same storage: reused
 
 
 def test_a_decoder_that_touches_the_backbone_is_caught(planner, data, tmp_path):
@@ -141,7 +155,8 @@ def test_bad_samples_and_config_give_clear_errors(planner, data, tmp_path):
 
 
 def test_truncated_cache_is_detected(planner, data, tmp_path):
-    finetune(planner, data, {**CFG, "max_steps": 1, "cache": {"enabled": True, "dir": str(tmp_path / "c")}}, tmp_path)
+    finetune(planner, data, {**CFG, "max_steps": 1, "cache": {"enabled": True, "dir": str(tmp_path / "c"),
+                                                           "dtype": "float16"}}, tmp_path)
     feats = tmp_path / "c" / "features.f16"
     feats.write_bytes(feats.read_bytes()[:-10])
     with pytest.raises(DatasetError, match="features.f16"):
