@@ -3,60 +3,30 @@
 from __future__ import annotations
 
 import json
-import types
-from importlib import util as _u
+import sys
 from pathlib import Path
 
 import pytest
-import torch
-from safetensors.torch import load_file, save_file
 
-from geovla_core import ConfigError, VLAPlanner, hookimpl, register_plugin, unregister_plugin
+from geovla_core import ConfigError
 from geovla_core.cli.main import main
-from geovla_core.testing import TinyBackbone
 
-_spec = _u.spec_from_file_location("_rl_parts", Path(__file__).with_name("test_rl.py"))
-_parts = _u.module_from_spec(_spec)
-_spec.loader.exec_module(_parts)
+sys.path.insert(0, str(Path(__file__).parent))
+from _cli_planner import planner_factory, registered_planner, sibling, simple_scenes  # noqa: E402
+
 NAME = "rl-cli-test"
-
-
-class SavablePlanner(VLAPlanner):
-    def save_pretrained(self, directory):
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
-        save_file({k: v.contiguous() for k, v in self.decoder.state_dict().items()}, str(d / "weights.safetensors"))
-        (d / "geovla_planner.json").write_text(json.dumps({"planner": NAME}))
-
-
-def build(config=None):
-    config = dict(config or {})
-    torch.manual_seed(0)
-    planner = SavablePlanner(TinyBackbone(16), _parts.GaussianPolicy())
-    if config.get("pretrained"):
-        planner.decoder.load_state_dict(load_file(str(Path(config["pretrained"]) / "weights.safetensors")))
-    return planner
+build = planner_factory(NAME, sibling("test_rl.py", "_rl_parts").GaussianPolicy, decoder_only=True)
 
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.camera import CameraConfig
-
-    out = tmp_path_factory.mktemp("scenes")
-    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
-    build_dataset(BuildConfig(maps=maps, n=4, seed=0, include_logged=False, camera=CameraConfig(height=32, width=64)),
-                  out, overwrite=True)
-    return out
+    return simple_scenes(tmp_path_factory.mktemp("scenes"), n=4)
 
 
 @pytest.fixture
 def registered():
-    mod = types.ModuleType("rl_cli_test_plugin")
-    mod.geovla_register_planners = hookimpl(lambda register: register(NAME, build))
-    name = register_plugin(mod, "rl_cli_test_plugin")
-    yield
-    unregister_plugin(name)
+    with registered_planner(NAME, build):
+        yield
 
 
 def test_rl_from_the_command_line(scenes, registered, tmp_path, capsys):

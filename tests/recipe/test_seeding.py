@@ -3,40 +3,28 @@ what ran before it in the process; the same config gives the same weights."""
 
 from __future__ import annotations
 
-import json
 import random
-import types
-from importlib import util as _u
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import load_file
 
-from geovla_core import VLAPlanner, hookimpl, register_plugin, unregister_plugin
+from geovla_core import VLAPlanner
 from geovla_core.cli.main import main
 from geovla_core.recipe.stage2 import finetune
 from geovla_core.seeding import derive_seed, isolated_rng
 from geovla_core.testing import TinyBackbone, planning_dataset, torch_threads
 
-_spec = _u.spec_from_file_location("_stage2_parts_seeding", Path(__file__).with_name("test_stage2.py"))
-_parts = _u.module_from_spec(_spec)
-_spec.loader.exec_module(_parts)
+sys.path.insert(0, str(Path(__file__).parent))
+from _cli_planner import planner_factory, registered_planner, sibling, simple_scenes  # noqa: E402
+
+_parts = sibling("test_stage2.py", "_stage2_parts_seeding")
 NAME = "seeding-test-planner"
-
-
-class SavablePlanner(VLAPlanner):
-    def save_pretrained(self, directory):
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
-        save_file({k: v.contiguous() for k, v in self.state_dict().items()}, str(d / "weights.safetensors"))
-        (d / "geovla_planner.json").write_text(json.dumps({"planner": NAME}))
-
-
-def build(config=None):
-    # like a real plugin factory: the decoder is initialised from the global generator, unseeded here
-    return SavablePlanner(TinyBackbone(16), _parts.Decoder())
+# like a real plugin factory: the decoder is initialised from the global generator, unseeded here
+build = planner_factory(NAME, _parts.Decoder, seed=None)
 
 
 @pytest.fixture(autouse=True)
@@ -47,11 +35,8 @@ def _one_thread():
 
 @pytest.fixture
 def registered():
-    mod = types.ModuleType("seeding_test_plugin")
-    mod.geovla_register_planners = hookimpl(lambda register: register(NAME, build))
-    name = register_plugin(mod, "seeding_test_plugin")
-    yield
-    unregister_plugin(name)
+    with registered_planner(NAME, build):
+        yield
 
 
 def test_derive_seed_is_stable_and_separates_streams():
@@ -98,13 +83,7 @@ def _finetune_cli(config: Path, scenes: Path, out: Path) -> dict[str, torch.Tens
 
 
 def test_finetune_twice_with_the_same_config_gives_the_same_weights(registered, tmp_path, capsys):
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.camera import CameraConfig
-
-    scenes = tmp_path / "scenes"
-    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
-    build_dataset(BuildConfig(maps=maps, n=6, seed=0, include_logged=False, camera=CameraConfig(height=32, width=64)),
-                  scenes, overwrite=True)
+    scenes = simple_scenes(tmp_path / "scenes", n=6)
     config = tmp_path / "ft.yaml"
     config.write_text(f"planner:\n  name: {NAME}\n  config: {{}}\ndata:\n  scenes: null\n  split: train\n"
                       "finetune:\n  seed: 3\n  epochs: 2\n  batch_size: 4\n  progress: false\n")

@@ -3,62 +3,32 @@
 from __future__ import annotations
 
 import json
-import types
-from importlib import util as _u
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from PIL import Image
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 
-from geovla_core import VLAPlanner, hookimpl, register_plugin, unregister_plugin
 from geovla_core.cli.main import main
-from geovla_core.testing import TinyBackbone
 
-_spec = _u.spec_from_file_location("_stage2_parts", Path(__file__).with_name("test_stage2.py"))
-_parts = _u.module_from_spec(_spec)
-_spec.loader.exec_module(_parts)
+sys.path.insert(0, str(Path(__file__).parent))
+from _cli_planner import planner_factory, registered_planner, sibling, simple_scenes  # noqa: E402
+
 NAME = "stage2-cli-test"
-
-
-class SavablePlanner(VLAPlanner):
-    def save_pretrained(self, directory):
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
-        save_file({k: v.contiguous() for k, v in self.state_dict().items()}, str(d / "weights.safetensors"))
-        (d / "geovla_planner.json").write_text(json.dumps({"planner": NAME}))
-
-
-def build(config=None):
-    config = dict(config or {})
-    torch.manual_seed(0)
-    planner = SavablePlanner(TinyBackbone(16), _parts.Decoder())
-    if config.get("pretrained"):
-        planner.load_state_dict(load_file(str(Path(config["pretrained"]) / "weights.safetensors")))
-    return planner
+build = planner_factory(NAME, sibling("test_stage2.py", "_stage2_parts").Decoder)
 
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.camera import CameraConfig
-
-    out = tmp_path_factory.mktemp("scenes")
-    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
-    build_dataset(BuildConfig(maps=maps, n=6, seed=0, include_logged=False, camera=CameraConfig(height=32, width=64)),
-                  out, overwrite=True)
-    return out
+    return simple_scenes(tmp_path_factory.mktemp("scenes"), n=6)
 
 
 @pytest.fixture
 def registered():
-    mod = types.ModuleType("stage2_cli_test_plugin")
-    mod.geovla_register_planners = hookimpl(lambda register: register(NAME, build))
-    name = register_plugin(mod, "stage2_cli_test_plugin")
-    yield
-    unregister_plugin(name)
+    with registered_planner(NAME, build):
+        yield
 
 
 def test_finetune_then_plan_from_the_command_line(scenes, registered, tmp_path, capsys):
