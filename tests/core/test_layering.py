@@ -103,6 +103,24 @@ def plugin_violations(pkg_dir: Path, name: str) -> list[str]:
     return problems
 
 
+def private_name_imports(pkg_dir: Path) -> list[str]:
+    """``from module import _name``: a module's private helper used by another module (give it a public home)."""
+    problems = []
+    for path in sorted(pkg_dir.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                names = [a.name for a in node.names if a.name.startswith("_") and not a.name.startswith("__")]
+                if names:
+                    problems.append(f"{path.relative_to(pkg_dir.parent)}:{node.lineno}: imports private {', '.join(names)} "
+                                    f"from {'.' * node.level}{node.module or ''}")
+    return problems
+
+
+@pytest.mark.parametrize("pkg", _packages(), ids=lambda p: p[1])
+def test_plugins_import_no_private_names_of_other_modules(pkg):
+    assert private_name_imports(pkg[0]) == []
+
+
 def test_core_layers_import_one_way_and_never_a_plugin():
     assert core_violations() == []
 
@@ -119,6 +137,8 @@ def test_the_checks_catch_a_violation(tmp_path):
     (fake / "__init__.py").write_text("from geovla_core._builtin_plugins import BUILTIN_PLUGINS\n"
                                       "from geovla_plugin_other import x\n")
     assert len(plugin_violations(fake, "geovla_plugin_fake")) == 2
+    (fake / "source.py").write_text("from .raw import _center\nfrom .raw import center as _c\n")
+    assert len(private_name_imports(fake)) == 1
     imports = _imports(CORE / "maps" / "loading.py", "geovla_core.maps")
     assert all(m.split(".")[1] in FOUNDATION | {"maps"} for _, m in imports if m.startswith("geovla_core."))
     assert _layer_of("scenes") < _layer_of("recipe") < _layer_of("scoring")
