@@ -45,38 +45,97 @@ PROGRESS, VELOCITY, LENGTH_REAR = range(3)  # leading-agent row (LeadingAgentInd
 _DYNAMIC_ORDER = ("vehicle", "pedestrian", "bicycle")
 
 
-class PDMPath:
-    """A discrete ``(n, 3)`` path, interpolated by arc length exactly like NAVSIM's ``PDMPath``."""
+class PDMPaths:
+    """Many discrete ``(n_i, 3)`` paths, interpolated by arc length exactly like NAVSIM's ``PDMPath``.
 
-    def __init__(self, poses: np.ndarray):
-        poses = np.asarray(poses, dtype=np.float64)
-        self.discrete = poses
-        self.poses = poses.copy()
-        self.poses[:, 2] = np.unwrap(self.poses[:, 2], axis=0)
-        diff = np.concatenate(([np.diff(poses[:, 0])], [np.diff(poses[:, 1])]), axis=0)
-        self.progress = np.cumsum(np.append(0.0, np.linalg.norm(diff, axis=0)), dtype=np.float64)
-        self.length = float(self.progress[-1])
-        self.linestring = shapely.linestrings(self.poses[:, :2])
-        order = np.argsort(self.progress, kind="mergesort")  # what interp1d does with unsorted x
-        self._x, self._y = self.progress[order], self.poses[order]
+    Each path's heading is unwrapped and its progress accumulated row by row of one padded array (the
+    same sequential sums as path by path); for the lookups the paths' progress is one complex key array
+    (path index + 1j * progress: numpy orders complex numbers lexicographically, so one ``searchsorted``
+    finds every query's segment in its own path).
+    """
 
-    def interpolate(self, distances: np.ndarray) -> np.ndarray:
-        d = np.clip(np.atleast_1d(np.asarray(distances, dtype=np.float64)), 1e-5, self.length)
-        out = _interp_linear(self._x, self._y, d)
+    def __init__(self, poses: Sequence[np.ndarray]):
+        poses = [np.asarray(p, dtype=np.float64) for p in poses]
+        self.sizes = np.array([len(p) for p in poses], dtype=np.int64)
+        n, width = len(poses), int(self.sizes.max()) if poses else 0
+        pad = np.arange(width)[None, :] >= self.sizes[:, None]  # (paths, width): beyond the path's end
+        padded = np.zeros((n, width, 3))
+        for i, p in enumerate(poses):
+            padded[i, :len(p)] = p
+            padded[i, len(p):] = p[-1]  # repeated last pose: no heading jump, no length
+        padded[..., 2] = np.unwrap(padded[..., 2], axis=1)
+        diff = np.stack([np.diff(padded[..., 0], axis=1), np.diff(padded[..., 1], axis=1)])
+        progress = np.cumsum(np.concatenate([np.zeros((n, 1)), np.linalg.norm(diff, axis=0)], axis=1), axis=1,
+                             dtype=np.float64)
+        self._padded, self._pad, self._progress = padded, pad, progress
+        keep = ~pad
+        self.poses = padded[keep]  # (sum n_i, 3), path after path
+        self.progress = progress[keep]
+        self.offsets = np.concatenate(([0], np.cumsum(self.sizes)))
+        self.path_of = np.repeat(np.arange(n), self.sizes)
+        self.length = progress[np.arange(n), self.sizes - 1] if n else np.empty(0)
+        self.lines = shapely.linestrings(self.poses[:, :2], indices=self.path_of) if n else np.empty(0, dtype=object)
+        self.line_length = shapely.length(self.lines)
+        x, y = self.progress, self.poses
+        if not np.all(np.diff(progress, axis=1) >= 0):  # what interp1d does with unsorted x (NaN poses only)
+            order = np.concatenate([o + np.argsort(x[o:e], kind="mergesort")
+                                    for o, e in zip(self.offsets[:-1], self.offsets[1:])])
+            x, y = x[order], y[order]
+        self._x, self._y = x, y
+        self._keys = np.empty(len(x), dtype=np.complex128)
+        self._keys.real, self._keys.imag = self.path_of, x
+
+    def interpolate(self, path: np.ndarray, distances: np.ndarray, hint: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(k, 3)`` poses at ``distances[i]`` along path ``path[i]``, and each query's ``searchsorted``
+        index in its path; ``hint``: such indices of nearby earlier queries (found from there by stepping,
+        the same index, far fewer comparisons)."""
+        d = np.clip(distances, 1e-5, self.length[path])
+        off = self.offsets[path]
+        x, y = self._x, self._y
+        if hint is None:
+            query = np.empty(len(d), dtype=np.complex128)
+            query.real, query.imag = path, d
+            idx = np.searchsorted(self._keys, query) - off
+        else:  # the first index whose progress is >= d (x is sorted within each path)
+            idx, n = hint.copy(), self.sizes[path]
+            while True:
+                up = idx < n
+                up[up] = x[off[up] + idx[up]] < d[up]
+                down = idx > 0
+                down[down] = x[off[down] + idx[down] - 1] >= d[down]
+                if not (up.any() or down.any()):
+                    break
+                idx += up
+                idx -= down
+        lo = off + idx.clip(1, self.sizes[path] - 1) - 1
+        hi = lo + 1
+        slope = (y[hi] - y[lo]) / (x[hi] - x[lo])[:, None]
+        out = slope * (d - x[lo])[:, None] + y[lo]
         out[..., 2] = normalize_angle(out[..., 2])
         out[np.isnan(out)] = 0.0
-        return out
+        return out, idx
 
-    def project(self, xy: np.ndarray) -> np.ndarray:
-        return shapely.line_locate_point(self.linestring, shapely.points(np.asarray(xy).reshape(-1, 2)))
+    def project(self, path: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Distance along path ``path[i]`` of its point nearest to ``xy[i]``."""
+        if len(path) == 0:
+            return np.empty(0)
+        return shapely.line_locate_point(self.lines[path], shapely.points(np.asarray(xy).reshape(-1, 2)))
 
-    def substring(self, start: float, end: float) -> shapely.LineString:
-        """The path's own vertices between two distances (falling back to shapely's substring)."""
+    def substring(self, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Per path, its own vertices between two distances (falling back to shapely's substring)."""
         start, end = np.clip(start, 0.0, self.length), np.clip(end, 0.0, self.length)
-        inside = (start <= self.progress) & (self.progress <= end)
-        if inside.sum() > 1:
-            return shapely.LineString(self.poses[inside, :2])
-        return shapely.ops.substring(self.linestring, start, end)
+        inside = (start[:, None] <= self._progress) & (self._progress <= end[:, None]) & ~self._pad
+        count = inside.sum(axis=1)
+        out = np.empty(len(count), dtype=object)
+        many = count > 1
+        if many.any():
+            sel = inside & many[:, None]
+            out[many] = shapely.linestrings(self._padded[sel][:, :2],
+                                            indices=np.repeat(np.arange(many.sum()), count[many]))
+        for i in np.flatnonzero(~many):
+            out[i] = shapely.ops.substring(self.lines[i], start[i], end[i])
+        return out
 
 
 def parallel_poses(poses: np.ndarray, offset: float) -> np.ndarray:
@@ -188,10 +247,9 @@ class ProposalGenerator:
         limits = [i.speed_limit_mps if i.speed_limit_mps is not None else config.fallback_target_velocity
                   for i in self.inputs]
         self.targets = fractions[None] * np.asarray(limits, dtype=np.float64).reshape(-1, 1)  # (scenes, fractions)
-        self.paths = [p for i in self.inputs for p in
-                      [PDMPath(i.scene.centerline)] + [PDMPath(parallel_poses(i.scene.centerline, o))
-                                                      for o in config.lateral_offsets]]
-        self._tables()
+        centerlines = [np.asarray(i.scene.centerline, dtype=np.float64) for i in self.inputs]
+        self.paths = PDMPaths([pose for c in centerlines
+                               for pose in [c] + [parallel_poses(c, o) for o in config.lateral_offsets]])
         per_scene = self.n_lat * self.n_lon
         n = n_scenes * per_scene
         steps = config.trajectory_poses + 1
@@ -202,10 +260,10 @@ class ProposalGenerator:
         self._row_target = np.repeat(self.targets[:, None], self.n_lat, axis=1).reshape(-1)
         inits = np.array([i.initial_state for i in self.inputs]).reshape(n_scenes, STATE_SIZE)
         rear_axles = np.repeat(inits[:, :2], self.n_lat, axis=0)
-        self._start = shapely.line_locate_point(self._lines, shapely.points(rear_axles)) if n else np.empty(0)
+        self._start = self.paths.project(np.arange(len(rear_axles)), rear_axles)
         self.idm[:, 0, PROGRESS] = self._start[self._row_path]
         self.idm[:, 0, VELOCITY] = np.repeat(inits[:, 3], per_scene)
-        self.states[:, 0, :3] = self._interpolate(self._row_path, self.idm[:, 0, PROGRESS])
+        self.states[:, 0, :3], self._segment = self.paths.interpolate(self._row_path, self.idm[:, 0, PROGRESS])
         self._obstacles()
         rows = np.arange(n)
         for t in range(1, config.proposal_poses + 1):
@@ -219,86 +277,81 @@ class ProposalGenerator:
 
     # ---- what does not change over the steps
 
-    def _tables(self) -> None:
-        """The paths' sorted progress as one complex key array (path index + 1j * progress: numpy orders
-        complex numbers lexicographically, so one ``searchsorted`` finds every row's segment in its path)."""
-        sizes = np.array([len(p._x) for p in self.paths], dtype=np.int64)
-        self._offsets = np.concatenate(([0], np.cumsum(sizes)))
-        self._sizes = sizes
-        self._x = np.concatenate([p._x for p in self.paths]) if self.paths else np.empty(0)
-        self._y = np.concatenate([p._y for p in self.paths]) if self.paths else np.empty((0, 3))
-        self._keys = np.empty(len(self._x), dtype=np.complex128)
-        self._keys.real = np.repeat(np.arange(len(self.paths)), sizes)
-        self._keys.imag = self._x
-        self._length = np.array([p.length for p in self.paths])
-        self._lines = np.array([p.linestring for p in self.paths], dtype=object).reshape(-1)
-        self._line_length = shapely.length(self._lines)
-
-    def _interpolate(self, path: np.ndarray, distances: np.ndarray) -> np.ndarray:
-        """``PDMPath.interpolate`` of each row's distance along its path (``path[i]``), all rows at once."""
-        d = np.clip(distances, 1e-5, self._length[path])
-        query = np.empty(len(d), dtype=np.complex128)
-        query.real, query.imag = path, d
-        idx = (np.searchsorted(self._keys, query) - self._offsets[path]).clip(1, self._sizes[path] - 1)
-        lo = self._offsets[path] + idx - 1
-        hi = lo + 1
-        x, y = self._x, self._y
-        slope = (y[hi] - y[lo]) / (x[hi] - x[lo])[:, None]
-        out = slope * (d - x[lo])[:, None] + y[lo]
-        out[..., 2] = normalize_angle(out[..., 2])
-        out[np.isnan(out)] = 0.0
-        return out
-
     def _obstacles(self) -> None:
         """Per leading-agent frame, the obstacles inside each path's corridor, in NAVSIM's order (the
         frame's objects by track, then the red lights), with their progress along the path."""
         c = self.config
-        n_paths = len(self.paths)
-        # the corridor: the path's vertices between the ego and the 5 s reach at the top speed, buffered
-        reach = np.abs(np.max(self.targets, axis=1)) * c.trajectory_poses * C.DT if n_paths else np.empty(0)
-        lines = [p.substring(s, s + r) for p, s, r in zip(self.paths, self._start, np.repeat(reach, self.n_lat))]
-        corridors = shapely.buffer(np.array(lines, dtype=object).reshape(-1), C.EGO_WIDTH / 2, cap_style="square")
+        n_paths = len(self.paths.sizes)
         frames = [t for t in range(1, c.trajectory_poses + 1) if t % c.leading_agent_update_rate == 0]
         lead_frame = np.zeros(C.NUM_OBSERVATION_FRAMES, dtype=bool)
         lead_frame[[f for f in frames if f < C.NUM_OBSERVATION_FRAMES]] = True
-        parts = []  # per scene: path, frame (-1: every frame), order, polygon, centroid, agent, speed, heading, light
+        # every scene's obstacles: its objects in the leading-agent frames, then its red lights (every frame)
+        cols = []  # scene, frame (-1: every frame), order, polygon, centroid, agent, speed, heading, light
         for s, inp in enumerate(self.inputs):
             obs = inp.observation
-            ent = np.flatnonzero(lead_frame[obs.entry_frame]) if len(obs.entry_frame) else np.empty(0, np.int64)
-            lights = np.array(list(inp.red_lights), dtype=object)
-            n_ent, n_obj = len(ent), len(ent) + len(lights)
-            if n_obj == 0:
+            ent = np.flatnonzero(lead_frame[obs.entry_frame])
+            lights = np.array(list(inp.red_lights), dtype=object).reshape(-1)
+            n_ent, n_light = len(ent), len(lights)
+            if n_ent + n_light == 0:
                 continue
-            track = obs.entry_track[ent]
-            polys = np.concatenate([obs.entry_polygons[ent], lights])
-            xy = np.concatenate([obs.entry_centroids[ent],
-                                 shapely.get_coordinates(shapely.centroid(lights)).reshape(-1, 2)])
-            path = np.repeat(s * self.n_lat + np.arange(self.n_lat), n_obj)
-            obj = np.tile(np.arange(n_obj), self.n_lat)
-            keep = shapely.intersects(polys[obj], corridors[path])
-            path, obj = path[keep], obj[keep]
-            is_ent = obj < n_ent
-            e = np.where(is_ent, obj, 0)
-            tr = track[e] if n_ent else np.zeros(len(obj), np.int64)
-            n_tracks = len(obs.is_agent)
-            parts.append((
-                path, np.where(is_ent, obs.entry_frame[ent][e] if n_ent else 0, -1),
-                np.where(is_ent, tr, n_tracks + obj - n_ent), polys[obj], xy[obj],
-                is_ent & (obs.is_agent[tr] if n_tracks else False),
-                np.where(is_ent, obs.first_speed[tr] if n_tracks else 0.0, 0.0),
-                np.where(is_ent, obs.first_heading[tr] if n_tracks else 0.0, 0.0), ~is_ent,
+            tr = obs.entry_track[ent]
+            cols.append((
+                np.full(n_ent + n_light, s), np.concatenate([obs.entry_frame[ent], np.full(n_light, -1)]),
+                np.concatenate([tr, len(obs.is_agent) + np.arange(n_light)]),
+                np.concatenate([obs.entry_polygons[ent], lights]),
+                np.concatenate([obs.entry_centroids[ent], shapely.get_coordinates(shapely.centroid(lights)).reshape(-1, 2)]),
+                np.concatenate([obs.is_agent[tr], np.zeros(n_light, dtype=bool)]),
+                np.concatenate([obs.first_speed[tr], np.zeros(n_light)]),
+                np.concatenate([obs.first_heading[tr], np.zeros(n_light)]),
+                np.concatenate([np.zeros(n_ent, dtype=bool), np.ones(n_light, dtype=bool)]),
             ))
-        cat = [np.concatenate(col) for col in zip(*parts)] if parts else None
-        if cat is None:
-            path, frame, order = (np.empty(0, np.int64),) * 3
-            polys, xy = np.empty(0, dtype=object), np.empty((0, 2))
-            self._obs_agent, self._obs_light = np.zeros(0, bool), np.zeros(0, bool)
-            self._obs_speed, self._obs_heading = np.zeros(0), np.zeros(0)
+        if cols:
+            scene, frame, order, polys, xy, agent, speed, heading, light = (np.concatenate(col) for col in zip(*cols))
         else:
-            path, frame, order, polys, xy, self._obs_agent, self._obs_speed, self._obs_heading, self._obs_light = cat
-        self._obs_polys = polys
-        self._obs_progress = (shapely.line_locate_point(self._lines[path], shapely.points(xy)) if len(path)
-                              else np.empty(0))
+            scene, frame, order = (np.empty(0, np.int64),) * 3
+            polys, xy = np.empty(0, dtype=object), np.empty((0, 2))
+            agent, speed, heading, light = np.zeros(0, bool), np.zeros(0), np.zeros(0), np.zeros(0, bool)
+        # the geometric work once per distinct obstacle geometry of a scene (a static or stopped object has the
+        # same box in every frame): geometry g stands for obstacles ``members[g]``
+        if len(scene):
+            key = np.zeros((len(scene), 12))
+            key[:, 0], key[:, 1] = scene, light
+            key[light, 2] = np.arange(light.sum())
+            key[~light, 2:] = shapely.get_coordinates(polys[~light]).reshape(-1, 10)
+            _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+            inverse = inverse.reshape(-1)
+        else:
+            first, inverse = np.empty(0, np.int64), np.empty(0, np.int64)
+        # the corridor: the path's vertices between the ego and the 5 s reach at the top speed, buffered by
+        # the half width; only for the paths with an obstacle whose box comes near the line's box (the
+        # square-capped buffer stays within half width * sqrt(2) of it)
+        reach = np.abs(np.max(self.targets, axis=1)) * c.trajectory_poses * C.DT if len(self.inputs) else np.empty(0)
+        lines = self.paths.substring(self._start, self._start + np.repeat(reach, self.n_lat))
+        path = (scene[first][:, None] * self.n_lat + np.arange(self.n_lat)[None]).reshape(-1)
+        geom = np.repeat(np.arange(len(first)), self.n_lat)
+        if len(geom):
+            margin = 1.5 * C.EGO_WIDTH / 2
+            lb, ob = shapely.bounds(lines)[path], shapely.bounds(polys[first])[geom]
+            near = ((ob[:, 0] <= lb[:, 2] + margin) & (ob[:, 2] >= lb[:, 0] - margin)
+                    & (ob[:, 1] <= lb[:, 3] + margin) & (ob[:, 3] >= lb[:, 1] - margin))
+            path, geom = path[near], geom[near]
+            corridors = np.empty(n_paths, dtype=object)
+            need = np.unique(path)
+            corridors[need] = shapely.buffer(lines[need], C.EGO_WIDTH / 2, cap_style="square")
+            keep = shapely.intersects(polys[first[geom]], corridors[path])
+            path, geom = path[keep], geom[keep]
+        progress = self.paths.project(path, xy[first[geom]])
+        # back to the obstacles: each kept (path, geometry) pair for every obstacle of that geometry
+        members = np.argsort(inverse, kind="stable")
+        size = np.bincount(inverse, minlength=len(first))
+        start = np.concatenate(([0], np.cumsum(size)))[:-1]
+        per_pair = size[geom]
+        obj = members[np.repeat(start[geom] - (np.cumsum(per_pair) - per_pair), per_pair) + np.arange(per_pair.sum())]
+        path, progress = np.repeat(path, per_pair), np.repeat(progress, per_pair)
+        frame, order = frame[obj], order[obj]
+        self._obs_polys, self._obs_agent, self._obs_speed = polys[obj], agent[obj], speed[obj]
+        self._obs_heading, self._obs_light = heading[obj], light[obj]
+        self._obs_progress = progress
         # per frame: the obstacles sorted by (path, order), and each path's slice of them
         self._frame_obstacles = {}
         for t in frames:
@@ -324,7 +377,8 @@ class ProposalGenerator:
         v_dot = np.clip(v_dot, -c.decel_max, c.accel_max)
         self.idm[rows, t, PROGRESS] = x + C.DT * v
         self.idm[rows, t, VELOCITY] = v + C.DT * v_dot
-        self.states[rows, t, :3] = self._interpolate(self._row_path[rows], self.idm[rows, t, PROGRESS])
+        self.states[rows, t, :3], self._segment[rows] = self.paths.interpolate(
+            self._row_path[rows], self.idm[rows, t, PROGRESS], self._segment[rows])
 
     def _update_lead(self, rows: np.ndarray, group_start: np.ndarray, t: int) -> None:
         if t % self.config.leading_agent_update_rate != 0:
@@ -342,7 +396,7 @@ class ProposalGenerator:
         pair_row, pair_obj = pair_row[ahead], pair_obj[ahead]
         has = np.zeros(n, dtype=bool)
         has[pair_row] = True
-        progress = self._line_length[path]  # free road: the path's end, with the ego's half length as rear
+        progress = self.paths.line_length[path]  # free road: the path's end, with the ego's half length as rear
         velocity = np.zeros(n)
         vel_set = np.zeros(n, dtype=bool)
         if len(pair_row):
