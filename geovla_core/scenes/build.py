@@ -20,7 +20,7 @@ from geovla_core.errors import DatasetError, MapError
 from .camera import Camera, CameraConfig
 from .dataset import DatasetWriter
 from .frames import world_to_ego_poses
-from .generated import GeneratorConfig, generate_scene
+from .generated import GeneratorConfig, generate_scenes
 from .logged import EGO_TYPES, ego_anchor_times, logged_scenes
 from .render import Boxes, render_front
 from .scene import MapRef, Scene, bundled_maps_dir, load_map_cached
@@ -82,6 +82,26 @@ def _split_of(path: Path, name: str, holdout: Sequence[str]) -> str:
     return "holdout" if any(h in keys for h in holdout) else "train"
 
 
+def _generated(rmap, ref: MapRef, stem: str, seed: int, indices: Sequence[int], gen_cfg: GeneratorConfig,
+               tag: str) -> list[Scene]:
+    """Generated scenes ``indices`` of a map: scene ``j`` is the first successful attempt of
+    ``SeedSequence([seed, crc32(map name), j, attempt])``; all pending scenes' attempts are drawn and
+    simulated together, round by round (the same scenes as trying each ``j`` alone)."""
+    key = zlib.crc32(rmap.name.encode())
+    found: dict[int, Scene] = {}
+    pending = list(indices)
+    for attempt in range(MAX_ATTEMPTS):
+        if not pending:
+            break
+        draws = [(f"{stem}-gen-{tag + '-' if tag else ''}{j:06d}",
+                  np.random.default_rng(np.random.SeedSequence([seed, key, j, attempt]))) for j in pending]
+        for j, sc in zip(pending, generate_scenes(rmap, ref, draws, gen_cfg)):
+            if sc is not None:
+                found[j] = sc
+        pending = [j for j in pending if j not in found]
+    return [found[j] for j in indices if j in found]
+
+
 def _task(args: tuple) -> list[Scene]:
     kind, map_path, name, split, seed, indices, cam_cfg, gen_cfg, stride, tag = args
     rmap = load_map_cached(map_path)
@@ -94,16 +114,7 @@ def _task(args: tuple) -> list[Scene]:
         scenes = logged_scenes(rmap, ref, load_tracks(map_path), stride)
         scenes = [scenes[i] for i in indices if i < len(scenes)]
     else:
-        scenes = []
-        key = zlib.crc32(rmap.name.encode())
-        stem = Path(map_path).stem
-        for j in indices:
-            for attempt in range(MAX_ATTEMPTS):
-                rng = np.random.default_rng(np.random.SeedSequence([seed, key, j, attempt]))
-                sc = generate_scene(rmap, ref, f"{stem}-gen-{tag + '-' if tag else ''}{j:06d}", rng, gen_cfg)
-                if sc is not None:
-                    scenes.append(sc)
-                    break
+        scenes = _generated(rmap, ref, Path(map_path).stem, seed, indices, gen_cfg, tag)
     for sc in scenes:
         sc = render_scene(sc, rmap, cam)
         out.append(Scene(**{**sc.__dict__, "split": split}))

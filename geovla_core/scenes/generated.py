@@ -3,7 +3,8 @@
 Timeline (10 Hz): the simulation starts ``warmup_s`` before the oldest history pose; the scene time
 ``t = 0`` is ``warmup_s + 1.5 s`` in; the expert future is ``t = 0.5 .. 4 s`` and agents are recorded
 for ``t = 0 .. 5 s`` (51 frames) and at the history times (``past_agents``). Everything is drawn from the ``numpy.random.Generator`` passed in,
-so a scene is a pure function of (map, seed, index).
+so a scene is a pure function of (map, seed, index). :func:`generate_scenes` draws several scenes of a
+map together (one simulation pass for all of them) and gives the same scenes as one call each.
 """
 
 from __future__ import annotations
@@ -18,13 +19,13 @@ from geovla_core.types import EgoState, Trajectory
 
 from .command import navsim_command
 from .frames import EGO_LENGTH, EGO_WIDTH, REAR_AXLE_TO_CENTER, world_to_ego_poses
-from .idm import IDMParams, Vehicle, simulate, speed_profile
+from .idm import IDMParams, Rollout, Vehicle, simulate_many, speed_profile
 from .labels import classify_expert
 from .routing import (STEP_M, LanePath, chain_path, lane_change_path, maneuver_candidates, random_chain_backward,
                       random_chain_forward)
 from .scene import PAST_FRAMES, PAST_INTERVAL_S, TRACK_FRAMES, AgentTracks, MapRef, Route, Scene
 
-__all__ = ["GeneratorConfig", "generate_scene", "MANEUVERS"]
+__all__ = ["GeneratorConfig", "generate_scene", "generate_scenes", "MANEUVERS"]
 
 MANEUVERS = ("straight", "left_turn", "right_turn", "lane_change_left", "lane_change_right", "merge")
 DT = 0.1
@@ -145,9 +146,20 @@ def _collides(ego_centres: np.ndarray, ego_h: np.ndarray, others: np.ndarray, si
     return bool(hit.any())
 
 
-def generate_scene(rmap: RoadMap, map_ref: MapRef, token: str, rng: np.random.Generator,
-                   cfg: GeneratorConfig = GeneratorConfig(), maneuver: str | None = None) -> Scene | None:
-    """One generated scene (without image), or None when this draw fails (no room, a collision, ...)."""
+@dataclass
+class _Draw:
+    """A drawn scene before its simulation: the ego's path and vehicle, the agents, the timeline."""
+
+    maneuver: str
+    path: LanePath
+    ego: Vehicle
+    agents: list
+    anchor_step: int
+    steps: int
+
+
+def _draw(rmap: RoadMap, rng: np.random.Generator, cfg: GeneratorConfig, maneuver: str | None) -> _Draw | None:
+    """Every random choice of a scene (all of the scene's draws from ``rng``), or None when it fails."""
     cands = _candidates(rmap)
     if maneuver is None:
         names = [m for m in MANEUVERS if cands[m]]
@@ -179,8 +191,12 @@ def generate_scene(rmap: RoadMap, map_ref: MapRef, token: str, rng: np.random.Ge
     ego = Vehicle(path, s0, v_init, EGO_LENGTH, EGO_WIDTH, v_des, REAR_AXLE_TO_CENTER,
                   rng.uniform(1.2, 1.8), rng.uniform(1.2, 1.8))
     agents = _spawn_agents(rmap, ego, int(rng.integers(cfg.min_agents, cfg.max_agents + 1)), cfg, rng)
-    roll = simulate([ego] + [a for a, _ in agents], steps, DT, cfg.idm)
+    return _Draw(maneuver, path, ego, agents, anchor_step, steps)
 
+
+def _assemble(map_ref: MapRef, token: str, d: _Draw, roll: Rollout) -> Scene | None:
+    """The scene from a draw and its simulation (no randomness), or None on a collision."""
+    path, agents, anchor_step, maneuver = d.path, d.agents, d.anchor_step, d.maneuver
     s_e = roll.s[:, 0]
     xy, h = path.at(s_e)
     ego_poses = np.column_stack([xy, h])  # rear axle, world
@@ -233,3 +249,25 @@ def generate_scene(rmap: RoadMap, map_ref: MapRef, token: str, rng: np.random.Ge
         meta={"maneuver": maneuver, "ego_lane": path.lane_ids[path.lane_index[int(s_e[anchor_step] // STEP_M)]]},
         past_agents=past_tracks,
     )
+
+
+def generate_scene(rmap: RoadMap, map_ref: MapRef, token: str, rng: np.random.Generator,
+                   cfg: GeneratorConfig = GeneratorConfig(), maneuver: str | None = None) -> Scene | None:
+    """One generated scene (without image), or None when this draw fails (no room, a collision, ...)."""
+    return generate_scenes(rmap, map_ref, [(token, rng)], cfg, maneuver)[0]
+
+
+def generate_scenes(rmap: RoadMap, map_ref: MapRef, draws: list[tuple[str, np.random.Generator]],
+                    cfg: GeneratorConfig = GeneratorConfig(), maneuver: str | None = None) -> list[Scene | None]:
+    """:func:`generate_scene` for each ``(token, rng)`` of ``draws``, simulated in one pass; the result
+    at each position equals that call's (None where that draw fails)."""
+    planned = [_draw(rmap, rng, cfg, maneuver) for _, rng in draws]
+    live = [k for k, d in enumerate(planned) if d is not None]
+    out: list[Scene | None] = [None] * len(draws)
+    if not live:
+        return out
+    steps = planned[live[0]].steps  # a function of cfg only
+    rolls = simulate_many([[planned[k].ego] + [a for a, _ in planned[k].agents] for k in live], steps, DT, cfg.idm)
+    for k, roll in zip(live, rolls):
+        out[k] = _assemble(map_ref, draws[k][0], planned[k], roll)
+    return out

@@ -6,18 +6,22 @@ profile: the lane's speed limit (or a default) times a personal factor, capped s
 brake into them at a comfortable deceleration. The leader of a vehicle is the nearest other vehicle
 whose box centre lies within half the two widths of its path ahead (so cars merging in, crossing an
 intersection or already on the same lane are all seen); of two vehicles that see each other, the one
-nearer to the conflict goes first. Vectorised over vehicles x look-ahead samples.
+nearer to the conflict goes first. Vectorised over vehicles x look-ahead samples, and with
+:func:`simulate_many` over several independent scenes at once (vehicles of different scenes never
+interact; every scene's rollout equals its own :func:`simulate` bit for bit).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 from .routing import STEP_M, LanePath
 
-__all__ = ["IDMParams", "Vehicle", "speed_profile", "simulate", "Rollout"]
+__all__ = ["IDMParams", "Vehicle", "speed_profile", "simulate", "simulate_many", "Rollout"]
 
 
 @dataclass(frozen=True)
@@ -50,11 +54,12 @@ def speed_profile(path: LanePath, default_limit: float, factor: float, params: I
         v[-1] = min(v[-1], end_speed)
     # backward pass: v[k] <= sqrt(v[k+1]^2 + 2 b ds)
     two_b_ds = 2.0 * params.b_comf * STEP_M
-    for k in range(len(v) - 2, -1, -1):
-        cap = np.sqrt(v[k + 1] ** 2 + two_b_ds)
-        if v[k] > cap:
-            v[k] = cap
-    return v
+    vl = v.tolist()  # Python floats: ``x ** 2`` and math.sqrt are the same libm calls as numpy's scalars
+    for k in range(len(vl) - 2, -1, -1):
+        cap = math.sqrt(vl[k + 1] ** 2 + two_b_ds)
+        if vl[k] > cap:
+            vl[k] = cap
+    return np.array(vl, dtype=np.float64)
 
 
 @dataclass
@@ -88,62 +93,104 @@ class Rollout:
 
 def simulate(vehicles: list[Vehicle], steps: int, dt: float, params: IDMParams = IDMParams()) -> Rollout:
     """Integrate IDM for all vehicles together (semi-implicit Euler on speed, trapezoid on position)."""
+    return simulate_many([vehicles], steps, dt, params)[0]
+
+
+def simulate_many(groups: list[list[Vehicle]], steps: int, dt: float, params: IDMParams = IDMParams()) -> list[Rollout]:
+    """:func:`simulate` for several independent groups of vehicles (one per scene) in one pass.
+
+    The vehicles of all groups are laid out flat; the leader search runs over the ordered pairs
+    ``(i, j)``, ``i != j``, of each group only, so the work grows with the pairs, not with the square of
+    all vehicles, and every group's rollout is bit-identical to simulating it alone.
+    """
+    if not groups or any(len(g) == 0 for g in groups):
+        raise ValueError("simulate_many needs at least one vehicle in every group")
+    vehicles = [veh for g in groups for veh in g]
+    sizes = np.array([len(g) for g in groups])
+    first_of = np.repeat(np.cumsum(sizes) - sizes, sizes)  # flat index of each vehicle's group's first vehicle
     n = len(vehicles)
-    kmax = max(len(v.path.points) for v in vehicles)
-    pts = np.full((n, kmax, 2), np.nan)
-    heading = np.zeros((n, kmax))
-    vdes = np.zeros((n, kmax))
+    rows = np.arange(n)
     klen = np.array([len(v.path.points) for v in vehicles])
-    for i, veh in enumerate(vehicles):
-        k = klen[i]
-        pts[i, :k] = veh.path.points
-        heading[i, :k] = veh.path.heading
-        vdes[i, :k] = veh.v_des
-        vdes[i, k:] = 0.0
+    off = np.cumsum(klen) - klen  # every path's samples, concatenated
+    pts = np.concatenate([v.path.points for v in vehicles]).astype(np.float64, copy=False)
+    heading = np.concatenate([v.path.heading for v in vehicles]).astype(np.float64, copy=False)
+    vdes = np.concatenate([np.asarray(v.v_des, dtype=np.float64)[: len(v.path.points)] for v in vehicles])
     length = np.array([v.length for v in vehicles])
     width = np.array([v.width for v in vehicles])
     ref = np.array([v.ref_offset for v in vehicles])
     a_max = np.array([v.a_max for v in vehicles])
     T = np.array([v.headway for v in vehicles])
-    tol2 = (0.5 * (width[:, None] + width[None, :]) + 0.2) ** 2  # (N, N) squared lateral tolerance
-    not_self = ~np.eye(n, dtype=bool)
+    # ordered pairs (i, j) of the same group, i != j, sorted by i then j (the order argmin scans)
+    pi_list, pj_list = [], []
+    for g0, m in zip(np.cumsum(sizes) - sizes, sizes):
+        ii, jj = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+        keep = ii != jj
+        pi_list.append(g0 + ii[keep])
+        pj_list.append(g0 + jj[keep])
+    pi, pj = np.concatenate(pi_list).astype(int), np.concatenate(pj_list).astype(int)
+    n_pairs = np.bincount(pi, minlength=n)
+    has_pairs = n_pairs > 0
+    starts = (np.cumsum(n_pairs) - n_pairs)[has_pairs]
+    tol2 = (0.5 * (width[pi] + width[pj]) + 0.2) ** 2  # squared lateral tolerance per pair
+    half_len = 0.5 * (length[pi] + length[pj])
+    reach = np.sqrt(tol2) + 1e-6  # beyond this in x or y, d^2 < tol2 is impossible (margin >> rounding)
     stride = 2  # look-ahead samples every 2 m (cars are longer than that)
     ahead = np.arange(1, int(params.lookahead_m / STEP_M) + 1, stride)
-    rows = np.arange(n)
 
     s = np.array([v.s for v in vehicles], dtype=np.float64)
     v = np.array([v.v for v in vehicles], dtype=np.float64)
     a_prev = np.zeros(n)
     S, V, A = [s.copy()], [v.copy()], []
+    end_s = (klen - 1) * STEP_M
     for _ in range(steps):
-        c_s = np.minimum(s + ref, (klen - 1) * STEP_M)
+        c_s = np.minimum(s + ref, end_s)
         k = np.clip(np.floor(c_s / STEP_M).astype(int), 0, klen - 2)
-        f = (c_s / STEP_M - k)[:, None]
-        centres = pts[rows, k] * (1 - f) + pts[rows, k + 1] * f
-        h_now = heading[rows, k]
+        f = c_s / STEP_M - k
+        fc = f[:, None]
+        centres = pts[off + k] * (1 - fc) + pts[off + k + 1] * fc
+        h_now = heading[off + k]
         idx = k[:, None] + ahead[None, :]  # (N, W)
         inside = idx < klen[:, None]
         idx = np.minimum(idx, klen[:, None] - 1)
-        win = pts[rows[:, None], idx]  # (N, W, 2)
-        dx = win[:, :, None, 0] - centres[None, None, :, 0]
-        dy = win[:, :, None, 1] - centres[None, None, :, 1]
-        hit = (dx * dx + dy * dy < tol2[:, None, :]) & inside[:, :, None] & not_self[:, None, :]  # (N, W, N)
-        any_hit = hit.any(axis=1)  # (N, N)
-        first = np.argmax(hit, axis=1)  # (N, N) first window sample hit
-        along = ahead[first] * STEP_M - f  # metres from the centre of i
-        gap = np.where(any_hit, along - 0.5 * (length[:, None] + length[None, :]), np.inf)
-        lead = np.argmin(gap, axis=1)
-        g = gap[rows, lead]
+        gidx = off[:, None] + idx
+        wx, wy = pts[gidx, 0], pts[gidx, 1]  # (N, W) window samples ahead of each vehicle
+        # only pairs whose centre j lies in the (tolerance-grown) bounding box of i's window can hit
+        cx, cy = centres[pj, 0], centres[pj, 1]
+        near = np.flatnonzero((cx >= wx.min(axis=1)[pi] - reach) & (cx <= wx.max(axis=1)[pi] + reach)
+                              & (cy >= wy.min(axis=1)[pi] - reach) & (cy <= wy.max(axis=1)[pi] + reach))
+        qi = pi[near]
+        dx = wx[qi] - cx[near, None]  # (P', W)
+        dy = wy[qi] - cy[near, None]
+        hit = (dx * dx + dy * dy < tol2[near, None]) & inside[qi]
+        any_hit = np.zeros(len(pi), dtype=bool)
+        first = np.zeros(len(pi), dtype=int)
+        any_hit[near] = hit.any(axis=1)
+        first[near] = np.argmax(hit, axis=1)  # first window sample hit, per pair
+        along = ahead[first] * STEP_M - f[pi]  # metres from the centre of i
+        gap = np.where(any_hit, along - half_len, np.inf)
+        # per vehicle: the first pair (lowest j) of smallest gap, as argmin over j would pick it
+        g = np.full(n, np.inf)
+        if len(starts):
+            g[has_pairs] = np.minimum.reduceat(gap, starts)
+        is_min = gap == g[pi]
+        sel = np.zeros(n, dtype=int)
+        cand = np.flatnonzero(is_min)
+        ci, first_c = np.unique(pi[cand], return_index=True)
+        sel[ci] = cand[first_c]
         has = np.isfinite(g)
+        lead = first_of.copy()  # without a leader: any index of the group (argmin's 0), its terms are masked
+        lead[has] = pj[sel[has]]
+        first_lead = np.zeros(n, dtype=int)
+        first_lead[has] = first[sel[has]]
         # two vehicles that each see the other ahead are converging on a conflict point (junction,
         # merge): the one nearer to it goes first, the other yields (else both would wait forever)
         mutual = has & has[lead] & (lead[lead] == rows)
         goes_first = mutual & ((g < g[lead]) | ((g == g[lead]) & (rows < lead)))
         has = has & ~goes_first
         g = np.where(has, g, np.inf)
-        dh = h_now[lead] - heading[rows[:, None], idx][rows, first[rows, lead]]
+        dh = h_now[lead] - heading[gidx[rows, first_lead]]
         v_lead = np.maximum(v[lead] * np.cos(dh), 0.0)
-        v0 = np.maximum(vdes[rows, np.clip(np.rint(s / STEP_M).astype(int), 0, klen - 1)], 0.0)
+        v0 = np.maximum(vdes[off + np.clip(np.rint(s / STEP_M).astype(int), 0, klen - 1)], 0.0)
         ratio = (v / np.maximum(v0, 0.05)) ** params.delta
         free = np.where(v0 > 0.05, 1.0 - ratio, np.where(v > 0.05, -3.0, 0.0))  # v0 = 0: brake to a stop
         s_star = params.s0 + v * T + v * (v - v_lead) / (2.0 * np.sqrt(a_max * params.b_comf))
@@ -154,11 +201,16 @@ def simulate(vehicles: list[Vehicle], steps: int, dt: float, params: IDMParams =
         acc = np.where(acc < -params.b_comf, np.minimum(acc, limited), limited)  # emergencies brake at once
         v_new = np.maximum(v + acc * dt, 0.0)
         acc = (v_new - v) / dt
-        s = np.minimum(s + 0.5 * (v + v_new) * dt, (klen - 1) * STEP_M)
+        s = np.minimum(s + 0.5 * (v + v_new) * dt, end_s)
         v = v_new
         a_prev = acc
         S.append(s.copy())
         V.append(v.copy())
         A.append(acc.copy())
     A.append(A[-1] if A else np.zeros(n))
-    return Rollout(np.array(S), np.array(V), np.array(A), dt)
+    S_all, V_all, A_all = np.array(S), np.array(V), np.array(A)
+    out = []
+    for g0, m in zip(np.cumsum(sizes) - sizes, sizes):
+        cols = slice(g0, g0 + m)
+        out.append(Rollout(S_all[:, cols].copy(), V_all[:, cols].copy(), A_all[:, cols].copy(), dt))
+    return out
