@@ -54,6 +54,51 @@ def _densify(points: np.ndarray, step: float) -> np.ndarray:
     return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
 
 
+CELL_M = 0.5  # cell of the near-line raster
+NEAR_CELLS = 3  # the raster tells Chebyshev cell distances 0 .. NEAR_CELLS from the nearest sample's cell
+
+
+@dataclass
+class _NearRaster:
+    """Per map, for each ``CELL_M`` cell: the Chebyshev distance (in cells) to the nearest cell holding a
+    line sample, up to ``NEAR_CELLS`` (255 beyond). A point ``d`` metres from a sample is at most
+    ``ceil(d / CELL_M)`` cells from it, so a point whose cell is farther than that for its largest
+    tolerance cannot be on a line: the KD-tree is asked only about the others (same answers)."""
+
+    origin: np.ndarray
+    level: np.ndarray  # (rows, cols) uint8
+
+    @classmethod
+    def of(cls, pts: np.ndarray) -> "_NearRaster":
+        origin = np.floor(pts.min(axis=0) / CELL_M) * CELL_M - (NEAR_CELLS + 1) * CELL_M
+        ij = np.floor((pts - origin) / CELL_M).astype(np.int64)
+        shape = tuple(ij.max(axis=0)[::-1] + NEAR_CELLS + 2)
+        occ = np.zeros(shape, dtype=bool)
+        occ[ij[:, 1], ij[:, 0]] = True
+        level = np.full(shape, 255, dtype=np.uint8)
+        level[occ] = 0
+        for k in range(1, NEAR_CELLS + 1):  # grow by one cell in each direction (3 x 3 square), separably
+            grown = occ.copy()
+            grown[1:] |= occ[:-1]
+            grown[:-1] |= occ[1:]
+            occ = grown.copy()
+            occ[:, 1:] |= grown[:, :-1]
+            occ[:, :-1] |= grown[:, 1:]
+            level[occ & (level == 255)] = k
+        return cls(origin, level)
+
+    def may_be_within(self, xy: np.ndarray, tol: np.ndarray) -> np.ndarray:
+        """False only where no sample can lie within ``tol`` of the point (True is "ask the tree")."""
+        need = np.floor(tol / CELL_M + 1e-6) + 1  # >= ceil(tol / CELL_M), with a margin for rounding
+        ij = np.floor((xy - self.origin) / CELL_M)
+        rows, cols = self.level.shape
+        inside = (ij[:, 0] >= 0) & (ij[:, 0] < cols) & (ij[:, 1] >= 0) & (ij[:, 1] < rows)
+        lvl = np.full(len(xy), 255, dtype=np.uint8)  # outside the raster: more than NEAR_CELLS away
+        k = np.flatnonzero(inside)
+        lvl[k] = self.level[ij[k, 1].astype(np.int64), ij[k, 0].astype(np.int64)]
+        return (lvl <= need) | (need > NEAR_CELLS)
+
+
 @dataclass
 class _LineClasses:
     """All painted line classes in one KD-tree: a ground point takes the class of the nearest line
@@ -62,6 +107,7 @@ class _LineClasses:
     tree: cKDTree | None
     label: np.ndarray  # class code of each sample
     half_width: np.ndarray  # per class code
+    near: _NearRaster | None = None
 
     @classmethod
     def of(cls, classes: list[tuple[int, float, list[np.ndarray]]]) -> "_LineClasses":
@@ -75,20 +121,28 @@ class _LineClasses:
                 lab.append(np.full(len(d), code, dtype=np.uint8))
         if not pts:
             return cls(None, np.zeros(0, np.uint8), half)
-        return cls(cKDTree(np.concatenate(pts)), np.concatenate(lab), half)
+        pts = np.concatenate(pts)
+        return cls(cKDTree(pts), np.concatenate(lab), half, _NearRaster.of(pts))
 
     def classify(self, xy: np.ndarray, footprint_half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(mask, code)``: points that lie on a painted line, and the line's class code."""
+        """``(mask, code)``: points that lie on a painted line, and the line's class code (valid where
+        ``mask``)."""
         if self.tree is None or len(xy) == 0:
             return np.zeros(len(xy), dtype=bool), np.zeros(len(xy), dtype=np.uint8)
-        bound = float(np.max(np.sqrt(np.maximum(self.half_width.max(), footprint_half) ** 2
-                                     + (SAMPLE_SPACING_M / 2.0) ** 2)))
-        d, i = self.tree.query(xy, k=1, distance_upper_bound=bound)
-        found = np.isfinite(d)
+        tol_max = np.sqrt(np.maximum(self.half_width.max(), footprint_half) ** 2 + (SAMPLE_SPACING_M / 2.0) ** 2)
+        bound = float(np.max(tol_max))
+        ask = np.flatnonzero(self.near.may_be_within(xy, tol_max))
+        mask = np.zeros(len(xy), dtype=bool)
         code = np.zeros(len(xy), dtype=np.uint8)
-        code[found] = self.label[i[found]]
-        tol = np.sqrt(np.maximum(self.half_width[code], footprint_half) ** 2 + (SAMPLE_SPACING_M / 2.0) ** 2)
-        return found & (d <= tol), code
+        if len(ask):
+            d, i = self.tree.query(xy[ask], k=1, distance_upper_bound=bound)
+            found = np.isfinite(d)
+            c = np.zeros(len(ask), dtype=np.uint8)
+            c[found] = self.label[i[found]]
+            tol = np.sqrt(np.maximum(self.half_width[c], footprint_half[ask]) ** 2 + (SAMPLE_SPACING_M / 2.0) ** 2)
+            mask[ask] = found & (d <= tol)
+            code[ask] = c
+        return mask, code
 
 
 @dataclass

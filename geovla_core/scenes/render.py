@@ -80,36 +80,24 @@ class Boxes:
         return cls(np.asarray(centers, float).reshape(-1, 2), np.asarray(headings, float).reshape(-1), sizes, colors)
 
 
-def _slab(rays: np.ndarray, origin: np.ndarray, center, heading, size) -> tuple[np.ndarray, np.ndarray]:
-    """Ray parameter of the entry point into one box (inf where missed) and the axis of the face hit."""
-    c, s = np.cos(heading), np.sin(heading)
-    rel = origin[:2] - center
-    o = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], origin[2]])
-    d = np.column_stack([rays[:, 0] * c + rays[:, 1] * s, -rays[:, 0] * s + rays[:, 1] * c, rays[:, 2]])
-    lo = np.array([-size[0] / 2, -size[1] / 2, 0.0])
-    hi = np.array([size[0] / 2, size[1] / 2, size[2]])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t1 = (lo - o) / d
-        t2 = (hi - o) / d
-    t1 = np.where(np.isnan(t1), -np.inf, t1)
-    t2 = np.where(np.isnan(t2), np.inf, t2)
-    tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
-    t_near, t_far = tmin.max(axis=1), tmax.min(axis=1)
-    hit = (t_near <= t_far) & (t_near > 1e-6)
-    return np.where(hit, t_near, np.inf), np.argmax(tmin, axis=1)
-
-
 def _ray_boxes(cam: Camera, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Nearest box hit per ray of the camera's grid: ``(t, box index, face axis)`` (z-buffer).
 
-    Each box is tested only against the rays inside its projected bounding rectangle."""
+    Each box is tested only against the rays inside its projected bounding rectangle; the slab test
+    (ray parameter of the entry point into the box, inf where missed, and the axis of the face hit) runs
+    over all (ray, box) pairs at once, and a ray keeps the nearest box (the lowest index among equals)."""
     grid = cam.ground_grid
     h, w = grid.shape
     P = len(grid.rays)
     t_best, k_best, face_best = np.full(P, np.inf), np.full(P, -1), np.zeros(P, int)
     origin = cam.position
     sx, sy = np.array([-0.5, 0.5, 0.5, -0.5]), np.array([-0.5, -0.5, 0.5, 0.5])
-    for m in range(len(boxes.headings)):
+    M = len(boxes.headings)
+    rot = np.zeros((M, 2))  # cos, sin of each box's heading
+    o = np.zeros((M, 3))  # the camera in each box's frame
+    lo, hi = np.zeros((M, 3)), np.zeros((M, 3))
+    rays_of, box_of = [], []
+    for m in range(M):
         (cx, cy), hd, (L, W, H) = boxes.centers[m], boxes.headings[m], boxes.sizes[m]
         c, s = np.cos(hd), np.sin(hd)
         fx, fy = sx * L, sy * W
@@ -127,11 +115,65 @@ def _ray_boxes(cam: Camera, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.nd
             idx = (vv * w + uu).ravel()
         else:  # straddles the image plane: test every ray
             idx = np.arange(P)
-        t, face = _slab(grid.rays[idx], origin, (cx, cy), hd, (L, W, H))
-        closer = t < t_best[idx]
-        sel = idx[closer]
-        t_best[sel], k_best[sel], face_best[sel] = t[closer], m, face[closer]
+        rel = origin[:2] - (cx, cy)
+        rot[m] = c, s
+        o[m] = c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], origin[2]
+        lo[m] = -L / 2, -W / 2, 0.0
+        hi[m] = L / 2, W / 2, H
+        rays_of.append(idx)
+        box_of.append(np.full(len(idx), m))
+    if not rays_of:
+        return t_best, k_best, face_best
+    idx, bm = np.concatenate(rays_of), np.concatenate(box_of)
+    r = grid.rays[idx]
+    c, s = rot[bm, 0], rot[bm, 1]
+    d = np.column_stack([r[:, 0] * c + r[:, 1] * s, -r[:, 0] * s + r[:, 1] * c, r[:, 2]])
+    ob = o[bm]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo[bm] - ob) / d
+        t2 = (hi[bm] - ob) / d
+    t1 = np.where(np.isnan(t1), -np.inf, t1)
+    t2 = np.where(np.isnan(t2), np.inf, t2)
+    tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
+    t_near, t_far = tmin.max(axis=1), tmax.min(axis=1)
+    hit = (t_near <= t_far) & (t_near > 1e-6)
+    t = np.where(hit, t_near, np.inf)
+    face = np.argmax(tmin, axis=1)
+    order = np.lexsort((bm, t, idx))  # per ray: nearest first, then the lowest box index
+    idx_o = idx[order]
+    first = order[np.flatnonzero(np.r_[True, idx_o[1:] != idx_o[:-1]])]
+    first = first[np.isfinite(t[first])]
+    sel = idx[first]
+    t_best[sel], k_best[sel], face_best[sel] = t[first], bm[first], face[first]
     return t_best, k_best, face_best
+
+
+@dataclass(frozen=True)
+class _CameraTables:
+    """What every render with one camera shares: the ground rays, the sky colours, and each class's
+    fogged ground colour per ground ray."""
+
+    ground: np.ndarray  # indices of the rays that meet the ground
+    sky: np.ndarray  # (P, 3) float
+    ground_rgb: np.ndarray  # (classes, G, 3) float: PALETTE colour fogged by the ray's depth
+
+
+_TABLES: dict[CameraConfig, _CameraTables] = {}
+
+
+def _tables(cam: Camera) -> _CameraTables:
+    tab = _TABLES.get(cam.config)
+    if tab is None:
+        grid = cam.ground_grid
+        elev = grid.rays[:, 2] / np.linalg.norm(grid.rays, axis=1)  # sky gradient by ray elevation
+        w_sky = np.clip(elev / 0.35, 0.0, 1.0)[:, None]
+        sky = SKY_HORIZON * (1 - w_sky) + SKY_TOP * w_sky
+        g = np.flatnonzero(grid.hits_ground)
+        fog = (np.clip(grid.ground_t[g] / cam.config.max_range, 0.0, 1.0) ** 2 * 0.65)[:, None]
+        palette = np.array([PALETTE.get(int(k), (0, 0, 0)) for k in range(10)], dtype=np.float64)
+        ground_rgb = palette[:, None, :] * (1 - fog)[None] + SKY_HORIZON * fog[None]
+        tab = _TABLES[cam.config] = _CameraTables(g, sky, ground_rgb)
+    return tab
 
 
 def render_front(
@@ -153,15 +195,12 @@ def render_front(
     if pose.shape != (3,) or not np.isfinite(pose).all():
         raise ValidationError(f"ego_pose must be 3 finite numbers (x, y, heading), got {ego_pose!r}")
     grid = cam.ground_grid
+    tab = _tables(cam)
     P = len(grid.rays)
     labels = np.full(P, Label.SKY, dtype=np.uint8)
-    rgb = np.empty((P, 3), dtype=np.float64)
-    # sky gradient by ray elevation
-    elev = grid.rays[:, 2] / np.linalg.norm(grid.rays, axis=1)
-    w_sky = np.clip(elev / 0.35, 0.0, 1.0)[:, None]
-    rgb[:] = SKY_HORIZON * (1 - w_sky) + SKY_TOP * w_sky
+    rgb = tab.sky.copy()
 
-    g = np.flatnonzero(grid.hits_ground)
+    g = tab.ground
     lab_g = np.full(len(g), Label.OFFROAD, dtype=np.uint8)
     if rmap is not None and len(g):
         layers = map_layers(rmap)
@@ -181,9 +220,7 @@ def render_front(
         on_line, code = layers.lines.classify(xy, 0.5 * foot)
         lab_g[on_line] = code[on_line]
     labels[g] = lab_g
-    ground_rgb = np.array([PALETTE.get(int(k), (0, 0, 0)) for k in range(10)], dtype=np.float64)[lab_g]
-    fog = (np.clip(grid.ground_t[g] / cfg.max_range, 0.0, 1.0) ** 2 * 0.65)[:, None]
-    rgb[g] = ground_rgb * (1 - fog) + SKY_HORIZON * fog
+    rgb[g] = tab.ground_rgb[lab_g, np.arange(len(g))]
 
     if boxes is not None and len(boxes.headings):
         t_box, k, face = _ray_boxes(cam, boxes)
@@ -196,7 +233,11 @@ def render_front(
 
     s = cfg.supersample
     H, W = cfg.height, cfg.width
-    img = rgb.reshape(H, s, W, s, 3).mean(axis=(1, 3))
+    sub = rgb.reshape(H, s, W, s, 3)
+    if s == 2:  # the sum in numpy's order for mean(axis=(1, 3)) (checked bitwise), 4x faster
+        img = (((sub[:, 0, :, 0] + sub[:, 0, :, 1]) + sub[:, 1, :, 0]) + sub[:, 1, :, 1]) / 4
+    else:
+        img = sub.mean(axis=(1, 3))
     img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
     if not return_labels:
         return img
