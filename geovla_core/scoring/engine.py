@@ -116,8 +116,9 @@ def metrics_of_scenes(prepared: list[PreparedScene], states: list[np.ndarray]) -
 
     Everything that does not depend on the scene's map or objects (boxes, comfort, progress, the ego-area
     reductions, DAC, DDC) runs as one numpy / shapely call over all proposals of all scenes; the
-    point-in-polygon tests of all scenes run as one batch; collisions and TTC stay per scene (their
-    candidate hits are classified in time order, as NAVSIM does).
+    point-in-polygon tests of all scenes run as one batch; collisions and TTC query the scenes' objects
+    merged into one observation, each proposal meeting only its own scene's objects (hits are then
+    classified per proposal in time order, as NAVSIM does).
     """
     if not prepared:
         return []
@@ -138,21 +139,28 @@ def metrics_of_scenes(prepared: list[PreparedScene], states: list[np.ndarray]) -
     dac = drivable_area_compliance(areas)
     ddc = driving_direction_compliance(coords, areas)
     ttc_rings, ttc_centers = projected_rings(all_states, coords)
-    out = []
-    for i, (p, st, co, ar, ii, po, tp, tc) in enumerate(zip(
-            prepared, states, coords_l, areas_l, inter_l, np.split(rings, split),
-            np.split(ttc_rings, split), np.split(ttc_centers, split))):
-        lo = 0 if i == 0 else split[i - 1]
+    # collisions and TTC of all scenes in one query each, on the scenes' observations merged
+    observation = merge_observations([p.observation for p in prepared])
+    groups = np.repeat(np.arange(len(prepared)), sizes)
+    nc = no_at_fault_collisions(all_states, coords, rings, areas, observation, groups=groups)
+    ttc = time_to_collision(all_states, coords, areas, np.concatenate(inter_l), observation,
+                            projected=(ttc_rings, ttc_centers), groups=groups)
+    out, lo = [], 0
+    for st, ar in zip(states, areas_l):
         sl = slice(lo, lo + len(st))
-        nc = no_at_fault_collisions(st, co, po, ar, p.observation)
-        ttc = time_to_collision(st, co, ar, ii, p.observation, projected=(tp, tc))
+        lo += len(st)
         out.append(ProposalMetrics(
-            states=st, nc=nc.scores, dac=dac[sl], ddc=ddc[sl], ttc=ttc.scores,
+            states=st, nc=nc.scores[sl], dac=dac[sl], ddc=ddc[sl], ttc=ttc.scores[sl],
             comfort=terms[sl].all(axis=-1).astype(np.float64), comfort_terms=terms[sl],
-            progress_raw=progress[sl], collision_step=nc.first_at_fault_step, ttc_step=ttc.first_step,
-            ego_areas=ar, contacts=nc.contacts,
+            progress_raw=progress[sl], collision_step=nc.first_at_fault_step[sl], ttc_step=ttc.first_step[sl],
+            ego_areas=ar, contacts=nc.contacts[sl],
         ))
     return out
+
+
+def merge_observations(observations: list[Observation]) -> Observation:
+    """One :class:`Observation` of many scenes' (queried with each proposal's scene as its group)."""
+    return Observation.merge(observations)
 
 
 @dataclass

@@ -128,11 +128,32 @@ class Observation:
         return cls([t.token for t in tracks], is_agent, speed, first[:, 2].copy(), et, ef, coords,
                    np.hypot(half_e[:, 0], half_e[:, 1]), frame_entries)
 
+    @classmethod
+    def merge(cls, observations: list[Observation]) -> Observation:
+        """The observations of many scenes as one, tracks and entries renumbered scene after scene;
+        ``group_offsets`` says which tracks belong to which scene, so a query with ``groups`` (the scene of
+        each input) only meets that scene's objects."""
+        n_tracks = np.array([len(o.tokens) for o in observations], dtype=np.int64)
+        n_entries = np.array([len(o.entry_track) for o in observations], dtype=np.int64)
+        t_off = np.concatenate([[0], np.cumsum(n_tracks)])
+        e_off = np.concatenate([[0], np.cumsum(n_entries)])
+        cat = lambda name: np.concatenate([getattr(o, name) for o in observations]) if observations else None
+        frames = [np.where(o.frame_entries >= 0, o.frame_entries + off, -1) for o, off in zip(observations, e_off)]
+        merged = cls(
+            [t for o in observations for t in o.tokens], cat("is_agent"), cat("first_speed"), cat("first_heading"),
+            np.concatenate([o.entry_track + off for o, off in zip(observations, t_off)]), cat("entry_frame"),
+            cat("entry_coords"), cat("entry_radius"), np.concatenate(frames), cat("_polygons"), cat("_centroids"))
+        merged.group_offsets = t_off
+        return merged
+
+    group_offsets = None  # set by merge(): tracks of group g are group_offsets[g] .. group_offsets[g + 1] - 1
+
     def query_same_frame(self, geoms: np.ndarray, centers: np.ndarray, radius: float,
-                         frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                         frames: np.ndarray, groups: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Pairs ``(input index, entry index)`` where ``geoms[i]`` (a box of centre ``centers[i]`` and
         half diagonal ``radius``) intersects an object polygon observed in frame ``frames[i]``. ``geoms`` are
         shapely polygons or ``(n, 5, 2)`` closed rings; rings become polygons only for the candidates.
+        ``groups`` (on an observation from :meth:`merge`): the scene of each input, whose objects alone it meets.
 
         A bounding-circle test in numpy picks the candidates; the exact test is GEOS ``intersects`` with
         the ego polygon prepared, the predicate NAVSIM's ``STRtree.query(..., predicate="intersects")``
@@ -141,16 +162,29 @@ class Observation:
         empty = np.empty(0, dtype=np.int64)
         if len(self.entry_track) == 0 or len(geoms) == 0:
             return empty, empty
-        ent = self.frame_entries[:, frames]  # (n_tracks, n_inputs)
-        present = ent >= 0
-        safe = np.where(present, ent, 0)
         c = self.entry_centers
-        d = np.hypot(c[safe, 0] - centers[None, :, 0], c[safe, 1] - centers[None, :, 1])
-        near = present & (d <= self.entry_radius[safe] + radius + 1e-6)
-        track_i, inp = np.nonzero(near)
+        if groups is None:
+            ent = self.frame_entries[:, frames]  # (n_tracks, n_inputs)
+            present = ent >= 0
+            safe = np.where(present, ent, 0)
+            d = np.hypot(c[safe, 0] - centers[None, :, 0], c[safe, 1] - centers[None, :, 1])
+            near = present & (d <= self.entry_radius[safe] + radius + 1e-6)
+            track_i, inp = np.nonzero(near)
+            ent = ent[track_i, inp]
+        else:  # (input, track of the input's scene) pairs, then the same tests
+            lo = self.group_offsets[groups]
+            count = self.group_offsets[groups + 1] - lo
+            inp = np.repeat(np.arange(len(groups)), count)
+            start = np.cumsum(count) - count
+            track = lo[inp] + (np.arange(len(inp)) - start[inp])
+            ent = self.frame_entries[track, frames[inp]]
+            keep = ent >= 0
+            inp, ent = inp[keep], ent[keep]
+            d = np.hypot(c[ent, 0] - centers[inp, 0], c[ent, 1] - centers[inp, 1])
+            near = d <= self.entry_radius[ent] + radius + 1e-6
+            inp, ent = inp[near], ent[near]
         if len(inp) == 0:
             return empty, empty
-        ent = ent[track_i, inp]
         cand = geoms[inp] if geoms.dtype == object else shapely.polygons(geoms[inp])
         shapely.prepare(cand)
         hit = shapely.intersects(cand, self.polygons_of(ent))

@@ -65,12 +65,12 @@ def test_a_failing_batch_stage_is_pinned_on_its_scene(seventy, monkeypatch, chun
     exactly that scene."""
     scenes, preds, clean = seventy
     victim = scenes[25]
-    real = engine.no_at_fault_collisions
+    real = engine.merge_observations
 
-    def flaky(states, coords, rings, areas, obs):
-        if obs is victim_obs[0]:
+    def flaky(observations):  # the batched collision / TTC stage fails whenever the victim's objects are in it
+        if any(o is victim_obs[0] for o in observations):
             raise RuntimeError("injected GEOS failure")
-        return real(states, coords, rings, areas, obs)
+        return real(observations)
 
     victim_obs = [None]
     real_build = engine.PreparedScene.build_many
@@ -82,7 +82,7 @@ def test_a_failing_batch_stage_is_pinned_on_its_scene(seventy, monkeypatch, chun
                 victim_obs[0] = p.observation
         return built
 
-    monkeypatch.setattr(engine, "no_at_fault_collisions", flaky)
+    monkeypatch.setattr(engine, "merge_observations", flaky)
     monkeypatch.setattr(engine.PreparedScene, "build_many", staticmethod(build_many))
     result = PDMScorer(chunk_size=chunk_size).score(scenes, preds)
     invalid = {s.token: s.reason for s in result.scenes if not s.valid}

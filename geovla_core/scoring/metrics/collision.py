@@ -50,15 +50,17 @@ def classify(state: np.ndarray, coords: np.ndarray, obs: Observation, entry: int
 
 
 def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, ego_rings: np.ndarray,
-                           areas: np.ndarray, obs: Observation) -> CollisionResult:
-    """``ego_rings``: ``(B, T, 5, 2)`` closed rings of the ego boxes (:func:`..ego_box.closed_rings`)."""
+                           areas: np.ndarray, obs: Observation, groups: np.ndarray | None = None) -> CollisionResult:
+    """``ego_rings``: ``(B, T, 5, 2)`` closed rings of the ego boxes (:func:`..ego_box.closed_rings`);
+    ``groups``: the scene of each proposal when ``obs`` merges many scenes (:meth:`Observation.merge`)."""
     b, t = ego_rings.shape[:2]
     scores = np.ones(b)
     first = np.full(b, np.inf)
     contacts: list[list[dict]] = [[] for _ in range(b)]
     steps = np.tile(np.arange(t), b)
     centers = coords[:, :, CENTER].reshape(-1, 2)
-    inp, ent = obs.query_same_frame(ego_rings.reshape(-1, 5, 2), centers, EGO_RADIUS, steps)
+    inp, ent = obs.query_same_frame(ego_rings.reshape(-1, 5, 2), centers, EGO_RADIUS, steps,
+                                    None if groups is None else np.repeat(groups, t))
     if len(inp) == 0:
         return CollisionResult(scores, first, contacts)
     order = np.lexsort((ent, inp // t, inp % t))  # by step, then proposal

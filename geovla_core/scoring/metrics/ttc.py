@@ -42,8 +42,10 @@ def projected_rings(states: np.ndarray, coords: np.ndarray) -> tuple[np.ndarray,
 
 
 def time_to_collision(states: np.ndarray, coords: np.ndarray, areas: np.ndarray, in_intersection: np.ndarray,
-                      obs: Observation, projected: tuple[np.ndarray, np.ndarray] | None = None) -> TTCResult:
-    """``projected``: :func:`projected_rings` of these states when already computed (in a batch)."""
+                      obs: Observation, projected: tuple[np.ndarray, np.ndarray] | None = None,
+                      groups: np.ndarray | None = None) -> TTCResult:
+    """``projected``: :func:`projected_rings` of these states when already computed (in a batch);
+    ``groups``: the scene of each proposal when ``obs`` merges many scenes (:meth:`Observation.merge`)."""
     b, t = states.shape[:2]
     n_future = len(TTC_FUTURE_STEPS)
     scores = np.ones(b)
@@ -54,7 +56,8 @@ def time_to_collision(states: np.ndarray, coords: np.ndarray, areas: np.ndarray,
     flat_t = np.tile(np.repeat(np.arange(t), n_future), b)
     flat_k = np.tile(np.arange(n_future), b * t)
     frames = flat_t + np.asarray(TTC_FUTURE_STEPS)[flat_k]
-    inp, ent = obs.query_same_frame(rings.reshape(-1, 5, 2), centers.reshape(-1, 2), EGO_RADIUS, frames)
+    inp, ent = obs.query_same_frame(rings.reshape(-1, 5, 2), centers.reshape(-1, 2), EGO_RADIUS, frames,
+                                    None if groups is None else np.repeat(groups, t * n_future))
     if len(inp) == 0:
         return TTCResult(scores, first)
     # NAVSIM walks the hits in time order (step, projection, proposal) and ignores an object from its first
