@@ -57,6 +57,12 @@ class DynVLAConfig(DecoderConfig):
     # DynVLA decodes with the VLM itself: the backbone's LLM continues the prompt with these tokens as new rows
     # of its vocabulary (needs a backbone offering geovla_core.LanguageModelBackbone); off: the separate decoder
     decode_with_backbone: bool = False
+    # with decode_with_backbone: a decoder-LoRA of this rank on the LLM's linear layers (0: none), part of psi and
+    # distinct from stage 1's LoRA (merged into the frozen backbone); scale alpha / rank
+    decoder_lora_rank: int = 0
+    decoder_lora_alpha: float = 16.0
+    # filled when the backbone is attached: [module name, in_features, out_features] of each adapted layer
+    decoder_lora_modules: Optional[list[list[Any]]] = None
     action_loss_weight: float = 1.0  # SFT loss = CE(dynamics) + action_loss_weight * CE(actions)
     # inputs scaling for the conditioning MLPs (metres, m/s)
     history_scale: float = 10.0
@@ -97,6 +103,19 @@ class DynVLAConfig(DecoderConfig):
         for name in ("dynamics_codes", "dynamics_queries", "dynamics_fit_steps"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) <= 0:
                 raise ConfigError(f"dynvla config field '{name}' must be a positive integer, got {getattr(self, name)!r}")
+        if not isinstance(self.decoder_lora_rank, int) or isinstance(self.decoder_lora_rank, bool) \
+                or self.decoder_lora_rank < 0:
+            raise ConfigError(f"dynvla config field 'decoder_lora_rank' must be a non-negative integer, "
+                              f"got {self.decoder_lora_rank!r}")
+        if self.decoder_lora_rank and not self.decode_with_backbone:
+            raise ConfigError("dynvla config field 'decoder_lora_rank' needs decode_with_backbone: true (the LoRA "
+                              "adapts the backbone's LLM while it decodes)")
+        if not float(self.decoder_lora_alpha) > 0:
+            raise ConfigError(f"dynvla config field 'decoder_lora_alpha' must be positive, got {self.decoder_lora_alpha!r}")
+        mods = self.decoder_lora_modules
+        if mods is not None and (not isinstance(mods, list) or any(
+                not isinstance(m, (list, tuple)) or len(m) != 3 or not isinstance(m[0], str) for m in mods)):
+            raise ConfigError("dynvla config field 'decoder_lora_modules' must be a list of [name, in, out]")
         if not float(self.action_loss_weight) > 0:
             raise ConfigError(f"dynvla config field 'action_loss_weight' must be positive, got {self.action_loss_weight!r}")
         for name in ("fit_on_train", "bpe", "cv_prefix", "dynamics_fitted", "decode_with_backbone"):

@@ -127,6 +127,20 @@ def _scenes_of(dataset):
         yield scene
 
 
+class LoRAUpdate(nn.Module):
+    """The low-rank update ``scale * B A x`` a decoder-LoRA adds to one frozen LLM linear layer (B starts at 0)."""
+
+    def __init__(self, in_features: int, out_features: int, rank: int, scale: float) -> None:
+        super().__init__()
+        self.A = nn.Parameter(torch.empty(rank, in_features))
+        self.B = nn.Parameter(torch.zeros(out_features, rank))
+        nn.init.kaiming_uniform_(self.A, a=5 ** 0.5)  # peft's LoRA init
+        self.scale = float(scale)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.linear(F.linear(x.to(self.A.dtype), self.A), self.B) * self.scale
+
+
 class _LMMemory:
     """What the backbone's LLM continues (``decode_with_backbone``): the prompt's input sequence, its mask and
     each sample's prompt length (the first continuation position: prompts are right-padded)."""
@@ -145,7 +159,9 @@ class DynVLADecoder(nn.Module):
     Besides the contract it offers ``fit_to_targets`` (stage 2 fits the tokenizer on its training split)
     and, for RL, ``rl_sample`` / ``rl_log_prob`` (per-token log-probabilities of sampled action tokens).
     With ``config.decode_with_backbone`` it decodes with the backbone's LLM (:meth:`attach_backbone`, done by
-    the planner): psi is then ``embed_rows``, ``head_rows`` and the conditioning MLPs.
+    the planner): psi is then ``embed_rows``, ``head_rows``, the conditioning MLPs and, with
+    ``decoder_lora_rank``, ``decoder_lora`` (low-rank updates of the LLM's linear layers, applied by hooks only
+    while this decoder runs the LLM).
     """
 
     def __init__(self, config: DynVLAConfig, feature_dim: int, tokenizer: FASTActionTokenizer | None = None):
@@ -176,6 +192,9 @@ class DynVLADecoder(nn.Module):
             self.head_rows = nn.Linear(d, self.total_vocab, bias=False)
             nn.init.normal_(self.embed_rows.weight, std=d ** -0.5)
             nn.init.normal_(self.head_rows.weight, std=d ** -0.5)
+            self.decoder_lora = nn.ModuleList()
+            if config.decoder_lora_modules:  # a saved decoder-LoRA: its layers are known before the backbone
+                self._build_lora(config.decoder_lora_modules)
         else:
             self.token_emb = nn.Embedding(self.total_vocab, d)
             self.pos_emb = nn.Embedding(self.prefix_len + self.dyn_len + 1 + self.max_action_tokens + 1, d)
@@ -202,7 +221,36 @@ class DynVLADecoder(nn.Module):
         """Decode with ``backbone``'s LLM (``decode_with_backbone``); it must offer
         :class:`geovla_core.LanguageModelBackbone`. The backbone is referenced, not owned: its weights are
         neither in this decoder's parameters nor in its saved state."""
-        self.__dict__["_backbone"] = require_lm_decoding(backbone, "decode_with_backbone", "dynvla")
+        backbone = require_lm_decoding(backbone, "decode_with_backbone", "dynvla")
+        if self.config.decoder_lora_rank:
+            layers = [[n, int(m.in_features), int(m.out_features)]
+                      for n, m in ((n, backbone.get_submodule(n)) for n in backbone.lora_targets().llm)]
+            if not layers:
+                raise ValidationError(f"dynvla decoder_lora_rank: backbone '{getattr(backbone, 'family', '?')}' "
+                                      f"names no LLM linear layers (lora_targets().llm)")
+            known = self.config.decoder_lora_modules
+            if known is None:
+                self.config.decoder_lora_modules = layers
+                self._build_lora(layers)
+            elif [list(m) for m in known] != layers:
+                raise ValidationError("dynvla decoder-LoRA: the backbone's LLM layers differ from the ones the "
+                                      "decoder's LoRA was built for (config field 'decoder_lora_modules')")
+        self.__dict__["_backbone"] = backbone
+
+    def _build_lora(self, layers: list) -> None:
+        c = self.config
+        self.decoder_lora = nn.ModuleList(
+            LoRAUpdate(int(i), int(o), c.decoder_lora_rank, c.decoder_lora_alpha / c.decoder_lora_rank)
+            for _, i, o in layers).to(self._device)
+
+    def _lora_hooks(self, backbone) -> list:
+        """Forward hooks adding the decoder-LoRA's updates to the LLM's layers (removed after the call)."""
+        hooks = []
+        for (name, _, _), update in zip(self.config.decoder_lora_modules or [], self.decoder_lora):
+            def add(module, args, output, update=update):
+                return output + update(args[0]).to(output.dtype)
+            hooks.append(backbone.get_submodule(name).register_forward_hook(add))
+        return hooks
 
     @property
     def backbone_lm(self):
@@ -251,7 +299,12 @@ class DynVLADecoder(nn.Module):
             pos = torch.cat([torch.arange(k, device=x.device).expand(b, -1), pos], 1)
         elif past is None:
             raise ValidationError("dynvla: continuing at an offset needs the key/value cache of what came before")
-        hidden, past = lm.lm_forward(x, mask, pos, past_key_values=past, use_cache=cache is not None)
+        hooks = self._lora_hooks(lm) if len(self.decoder_lora) else []
+        try:
+            hidden, past = lm.lm_forward(x, mask, pos, past_key_values=past, use_cache=cache is not None)
+        finally:
+            for h in hooks:
+                h.remove()
         if cache is not None:
             cache["past"] = past
         hidden = hidden[:, -n:].to(self.head_rows.weight.dtype)

@@ -108,9 +108,16 @@ def test_the_first_token_is_the_argmax_over_the_whole_extended_vocabulary(backbo
     assert torch.equal(logits.masked_fill(~allowed, float("-inf")).argmax(-1), dec.vocabulary_ids(first))
 
 
-def test_stage2_trains_exactly_psi_and_round_trips(backbone, samples, tmp_path):
-    planner = _planner(backbone)
+def _psi(dec) -> set[str]:
+    return PSI | {f"decoder_lora.{i}.{w}" for i in range(len(dec.decoder_lora)) for w in ("A", "B")}
+
+
+@pytest.mark.parametrize("lora", [0, 4])
+def test_stage2_trains_exactly_psi_and_round_trips(backbone, samples, tmp_path, lora):
+    planner = _planner(backbone, decoder_lora_rank=lora)
     dec = planner.decoder
+    psi = _psi(dec)
+    assert {n for n, _ in dec.named_parameters()} == psi and len(dec.decoder_lora) == (14 if lora else 0)
     frozen = {k: v.clone() for k, v in backbone.state_dict().items()}
     psi0 = {k: v.clone() for k, v in dec.state_dict().items()}
     seen: list[set[str]] = []
@@ -126,13 +133,15 @@ def test_stage2_trains_exactly_psi_and_round_trips(backbone, samples, tmp_path):
                                       "optim": {"lr": 5e-3}, "cache": {"enabled": True}}, tmp_path)
     del dec.loss
     assert res.trainable_parameters == sum(p.numel() for p in dec.parameters())
-    assert seen and all(s == PSI for s in seen)
+    assert seen and all(s == psi for s in seen)
     for k, v in backbone.state_dict().items():
         assert torch.equal(v, frozen[k]), f"backbone weight {k} changed in stage 2"
-    assert all(not torch.equal(v, psi0[k]) for k, v in dec.state_dict().items() if k in PSI)
+    assert all(not torch.equal(v, psi0[k]) for k, v in dec.state_dict().items() if k in psi)
     losses = [r["loss"] for r in res.history]
     assert losses[-1] < losses[0], losses
-    assert set(load_file(str(res.planner_dir / WEIGHTS_FILE))) == PSI  # psi only, no backbone weight
+    assert set(load_file(str(res.planner_dir / WEIGHTS_FILE))) == psi  # psi only, no backbone weight
+    lora_hooks = [n for n, m in backbone.named_modules() if isinstance(m, torch.nn.Linear) and m._forward_hooks]
+    assert lora_hooks == []  # the decoder-LoRA acts only while the decoder runs the LLM
     loaded = DynVLAPlanner.from_pretrained(res.planner_dir, backbone=backbone)
     assert loaded.decoder.vlm and loaded.decoder.backbone_lm is backbone
     for inp, _ in samples[:3]:
@@ -175,3 +184,20 @@ def test_a_backbone_without_an_llm_decoder_is_named(samples):
                                vision_hidden=32, layers=1)
     with pytest.raises(ConfigError, match="backbone 'qwen2-vl' cannot .*M-RoPE"):
         _planner(qwen)
+
+
+def test_decoder_lora_changes_the_llm_only_while_decoding(backbone, samples):
+    planner = _planner(backbone, decoder_lora_rank=4)
+    dec = planner.decoder
+    x = decoder_inputs(planner, samples[:3])
+    plain = dec.decode_tokens(*x)
+    torch.manual_seed(1)
+    for update in dec.decoder_lora:
+        torch.nn.init.normal_(update.B, std=0.5)
+    adapted = dec.decode_tokens(*x)
+    assert not torch.equal(plain, adapted) and torch.equal(adapted, dec.decode_tokens(*x, use_cache=False))
+    with torch.no_grad():  # the backbone itself (encode, F) is untouched by the decoder's LoRA
+        torch.testing.assert_close(decoder_inputs(planner, samples[:3])[0].hidden_states, x[0].hidden_states,
+                                   atol=0, rtol=0)
+    with pytest.raises(ConfigError, match="decoder_lora_rank.*decode_with_backbone"):
+        build_planner({"backbone": backbone, "decoder_lora_rank": 4})
