@@ -55,10 +55,32 @@ def child(mode: str, samples: int, threads: int, work: Path) -> None:
     _, planner = backbone_and_planner()
     cache = {"enabled": False} if mode == "none" else \
         {"enabled": True, "reuse": False, "dtype": mode.split("/")[0], "int8_scales": (mode.split("/") + ["token"])[1]}
+    before = _status_kib("VmRSS")
+    reset = _reset_peak_rss()  # so that VmHWM is the peak of stage 2 itself, not of importing torch
     res = finetune(planner, data, {"epochs": 1, "batch_size": 16, "progress": False, "device": "cpu",
                                    "save_planner": False, "cache": cache}, work)
-    print(json.dumps({"maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+    print(json.dumps({"maxrss_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "rss_before_kib": before,
+                      "stage2_peak_kib": _status_kib("VmHWM") if reset else None,
                       "samples_per_s": res.samples_per_s, "final_loss": res.history[-1]["loss"]}))
+
+
+def _status_kib(field: str) -> int | None:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
+def _reset_peak_rss() -> bool:
+    """Linux: writing 5 to /proc/self/clear_refs resets the peak RSS (VmHWM) to the current RSS."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
 
 
 def main() -> None:
@@ -116,7 +138,8 @@ def main() -> None:
     if args.no_rss:
         return
     print(f"\nstage 2, one epoch of {args.samples} samples (recogdrive decoder, batch 16), a fresh process per mode")
-    print(f"{'mode':<15}{'peak RSS MiB':>14}{'x no cache':>12}{'train samples/s':>17}{'x no cache':>12}{'final loss':>12}")
+    print(f"{'mode':<15}{'process peak MiB':>17}{'stage-2 peak MiB':>17}{'+ over start':>13}{'x no cache':>11}"
+          f"{'train samples/s':>16}{'x no cache':>11}{'final loss':>12}")
     base = None
     for mode in ["none", *(label(*s) for s in STORAGES)]:
         out = subprocess.run([sys.executable, __file__, "--child", mode, "--samples", str(args.samples),
@@ -124,9 +147,15 @@ def main() -> None:
                              capture_output=True, text=True, check=True)
         row = json.loads(out.stdout.strip().splitlines()[-1])
         base = base or row
-        print(f"{'no cache' if mode == 'none' else mode:<15}{row['maxrss_kib'] / 1024:>14.0f}"
-              f"{row['maxrss_kib'] / base['maxrss_kib']:>12.3f}{row['samples_per_s']:>17.1f}"
-              f"{row['samples_per_s'] / base['samples_per_s']:>12.2f}{row['final_loss']:>12.6f}")
+        peak, start = row["stage2_peak_kib"], row["rss_before_kib"]
+        grow = (peak - start) if peak and start else None
+        base_grow = (base["stage2_peak_kib"] - base["rss_before_kib"]) if base["stage2_peak_kib"] else None
+        print(f"{'no cache' if mode == 'none' else mode:<15}{row['maxrss_kib'] / 1024:>17.0f}"
+              f"{peak / 1024 if peak else float('nan'):>17.0f}{grow / 1024 if grow else float('nan'):>13.1f}"
+              f"{grow / base_grow if grow and base_grow else float('nan'):>11.2f}{row['samples_per_s']:>16.1f}"
+              f"{row['samples_per_s'] / base['samples_per_s']:>11.2f}{row['final_loss']:>12.6f}")
+    print("(stage-2 peak: the process's peak RSS from just before finetune() to its end; + over start: that peak "
+          "minus the RSS before it)")
     print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

@@ -6,8 +6,9 @@ baseline on a tiny LLaVA-style backbone and the Geo-VLA version on the same back
 (a few steps on synthetic Geo-QA), with the same decoder sizes and weights, and time ``plan()`` on the
 same inputs in one process, interleaving the two so that machine load affects both alike.
 
-Stage 2: samples/s of ``finetune`` recomputing the frozen backbone every step versus reading the fp16
-memory-mapped cache, and the cache's size and build time.
+Stage 2: samples/s of ``finetune`` recomputing the frozen backbone every step versus reading the
+memory-mapped cache (its default storage; every storage side by side: bench_feature_cache.py), and the
+cache's size and build time.
 
     python benchmarks/bench_planners.py [--calls 40] [--samples 64] [--epochs 3] [--threads 1]
 """
@@ -108,7 +109,8 @@ def cache_size_ratio(directory) -> None:
     n, d = int(cache.meta["num_samples"]), int(cache.meta["hidden_size"])
     longest = int(np.diff(cache.offsets).max())
     full = n * longest * d * 4
-    print(f"feature cache {cache.nbytes / 1e6:.2f} MB vs float32 full-sequence cache {full / 1e6:.2f} MB "
+    storage = "/".join(x for x in cache.storage if x)
+    print(f"feature cache ({storage}) {cache.nbytes / 1e6:.2f} MB vs float32 full-sequence cache {full / 1e6:.2f} MB "
           f"({n} samples x {longest} tokens x {d}): ratio {cache.nbytes / full:.3f} (goal <= 0.25)")
 
 
