@@ -216,13 +216,26 @@ def planning_inputs(prepared, config: ReferencePlannerConfig | None = None,
     ``detections``, by default of the scene's tracks), not its logged future. ``red_lights``: polygons of
     the on-route lane connectors whose traffic light is red at t0 (PDM-Closed stops before them; one the
     ego already stands inside is ignored, as NAVSIM ignores it)."""
+    return planning_inputs_many([prepared], config, [detections], [red_lights])[0]
+
+
+def planning_inputs_many(prepared: Sequence, config: ReferencePlannerConfig | None = None,
+                         detections: Sequence[tuple[Track, ...] | None] | None = None,
+                         red_lights: Sequence[tuple] | None = None) -> list[PlanningInputs]:
+    """:func:`planning_inputs` of many scenes (the forecasts' observations built in one batch)."""
     config = config or ReferencePlannerConfig()
-    init = prepared.initial_state
-    forecast = forecast_tracks(prepared.scene.tracks if detections is None else detections, init, config)
-    ego_poly = polygons(ego_coords(init[None, None, :3]))[0, 0]
-    lights = tuple(p for p in red_lights if not (shapely.intersects(p, ego_poly) and shapely.within(ego_poly, p)))
-    return PlanningInputs(prepared.scene, init, Observation.from_tracks(forecast), prepared.scene.speed_limit_mps,
-                          lights)
+    prepared = list(prepared)
+    detections = [None] * len(prepared) if detections is None else list(detections)
+    red_lights = [()] * len(prepared) if red_lights is None else list(red_lights)
+    forecasts = [forecast_tracks(p.scene.tracks if d is None else d, p.initial_state, config)
+                 for p, d in zip(prepared, detections, strict=True)]
+    out = []
+    for p, o, red in zip(prepared, Observation.from_tracks_many(forecasts), red_lights, strict=True):
+        if red:
+            ego_poly = polygons(ego_coords(p.initial_state[None, None, :3]))[0, 0]
+            red = tuple(q for q in red if not (shapely.intersects(q, ego_poly) and shapely.within(ego_poly, q)))
+        out.append(PlanningInputs(p.scene, p.initial_state, o, p.scene.speed_limit_mps, tuple(red)))
+    return out
 
 
 class ProposalGenerator:
@@ -286,7 +299,7 @@ class ProposalGenerator:
         lead_frame = np.zeros(C.NUM_OBSERVATION_FRAMES, dtype=bool)
         lead_frame[[f for f in frames if f < C.NUM_OBSERVATION_FRAMES]] = True
         # every scene's obstacles: its objects in the leading-agent frames, then its red lights (every frame)
-        cols = []  # scene, frame (-1: every frame), order, polygon, centroid, agent, speed, heading, light
+        cols = []  # scene, frame (-1: every frame), order, box coords, light polygon, agent, speed, heading, light
         for s, inp in enumerate(self.inputs):
             obs = inp.observation
             ent = np.flatnonzero(lead_frame[obs.entry_frame])
@@ -298,30 +311,35 @@ class ProposalGenerator:
             cols.append((
                 np.full(n_ent + n_light, s), np.concatenate([obs.entry_frame[ent], np.full(n_light, -1)]),
                 np.concatenate([tr, len(obs.is_agent) + np.arange(n_light)]),
-                np.concatenate([obs.entry_polygons[ent], lights]),
-                np.concatenate([obs.entry_centroids[ent], shapely.get_coordinates(shapely.centroid(lights)).reshape(-1, 2)]),
+                np.concatenate([obs.entry_coords[ent], np.zeros((n_light, 5, 2))]),
+                np.concatenate([np.full(n_ent, None, dtype=object), lights]),
                 np.concatenate([obs.is_agent[tr], np.zeros(n_light, dtype=bool)]),
                 np.concatenate([obs.first_speed[tr], np.zeros(n_light)]),
                 np.concatenate([obs.first_heading[tr], np.zeros(n_light)]),
                 np.concatenate([np.zeros(n_ent, dtype=bool), np.ones(n_light, dtype=bool)]),
             ))
         if cols:
-            scene, frame, order, polys, xy, agent, speed, heading, light = (np.concatenate(col) for col in zip(*cols))
+            scene, frame, order, coords, light_polys, agent, speed, heading, light = (
+                np.concatenate(col) for col in zip(*cols))
         else:
             scene, frame, order = (np.empty(0, np.int64),) * 3
-            polys, xy = np.empty(0, dtype=object), np.empty((0, 2))
+            coords, light_polys = np.empty((0, 5, 2)), np.empty(0, dtype=object)
             agent, speed, heading, light = np.zeros(0, bool), np.zeros(0), np.zeros(0), np.zeros(0, bool)
         # the geometric work once per distinct obstacle geometry of a scene (a static or stopped object has the
-        # same box in every frame): geometry g stands for obstacles ``members[g]``
+        # same box in every frame): obstacle i has geometry ``inverse[i]``, first seen as obstacle ``first[g]``
         if len(scene):
             key = np.zeros((len(scene), 12))
             key[:, 0], key[:, 1] = scene, light
             key[light, 2] = np.arange(light.sum())
-            key[~light, 2:] = shapely.get_coordinates(polys[~light]).reshape(-1, 10)
+            key[~light, 2:] = coords[~light].reshape(-1, 10)
             _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
             inverse = inverse.reshape(-1)
         else:
             first, inverse = np.empty(0, np.int64), np.empty(0, np.int64)
+        geoms = light_polys[first]  # the observation's polygons, as it makes them (boxes from their coords)
+        box = ~light[first]
+        geoms[box] = polygons(coords[first[box]])
+        centroids = shapely.get_coordinates(shapely.centroid(geoms)).reshape(-1, 2)
         # the corridor: the path's vertices between the ego and the 5 s reach at the top speed, buffered by
         # the half width; only for the paths with an obstacle whose box comes near the line's box (the
         # square-capped buffer stays within half width * sqrt(2) of it)
@@ -331,16 +349,16 @@ class ProposalGenerator:
         geom = np.repeat(np.arange(len(first)), self.n_lat)
         if len(geom):
             margin = 1.5 * C.EGO_WIDTH / 2
-            lb, ob = shapely.bounds(lines)[path], shapely.bounds(polys[first])[geom]
+            lb, ob = shapely.bounds(lines)[path], shapely.bounds(geoms)[geom]
             near = ((ob[:, 0] <= lb[:, 2] + margin) & (ob[:, 2] >= lb[:, 0] - margin)
                     & (ob[:, 1] <= lb[:, 3] + margin) & (ob[:, 3] >= lb[:, 1] - margin))
             path, geom = path[near], geom[near]
             corridors = np.empty(n_paths, dtype=object)
             need = np.unique(path)
             corridors[need] = shapely.buffer(lines[need], C.EGO_WIDTH / 2, cap_style="square")
-            keep = shapely.intersects(polys[first[geom]], corridors[path])
+            keep = shapely.intersects(geoms[geom], corridors[path])
             path, geom = path[keep], geom[keep]
-        progress = self.paths.project(path, xy[first[geom]])
+        progress = self.paths.project(path, centroids[geom])
         # back to the obstacles: each kept (path, geometry) pair for every obstacle of that geometry
         members = np.argsort(inverse, kind="stable")
         size = np.bincount(inverse, minlength=len(first))
@@ -349,7 +367,7 @@ class ProposalGenerator:
         obj = members[np.repeat(start[geom] - (np.cumsum(per_pair) - per_pair), per_pair) + np.arange(per_pair.sum())]
         path, progress = np.repeat(path, per_pair), np.repeat(progress, per_pair)
         frame, order = frame[obj], order[obj]
-        self._obs_polys, self._obs_agent, self._obs_speed = polys[obj], agent[obj], speed[obj]
+        self._obs_polys, self._obs_agent, self._obs_speed = geoms[inverse[obj]], agent[obj], speed[obj]
         self._obs_heading, self._obs_light = heading[obj], light[obj]
         self._obs_progress = progress
         # per frame: the obstacles sorted by (path, order), and each path's slice of them
@@ -470,9 +488,7 @@ def plan_references(prepared: Sequence, config: ReferencePlannerConfig | None = 
     prepared = list(prepared)
     if not prepared:
         return []
-    detections = [None] * len(prepared) if detections is None else list(detections)
-    red_lights = [()] * len(prepared) if red_lights is None else list(red_lights)
-    inputs = [planning_inputs(p, config, d, r) for p, d, r in zip(prepared, detections, red_lights, strict=True)]
+    inputs = planning_inputs_many(prepared, config, detections, red_lights)
     gen = ProposalGenerator(inputs, config)
     proposals = gen.proposals
     n_props = proposals.shape[1]
