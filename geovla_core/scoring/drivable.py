@@ -44,11 +44,19 @@ class DrivableMap:
         owner = np.repeat(np.arange(len(kept)), [len(ps) for ps in kept])
         if len(geoms):
             c = np.asarray(centers_xy, dtype=np.float64).reshape(-1, 2)
-            patches = shapely.box(c[:, 0] - radius, c[:, 1] - radius, c[:, 0] + radius, c[:, 1] + radius)
-            near = shapely.intersects(geoms, patches[owner])
+            patch = np.stack([c[:, 0] - radius, c[:, 1] - radius, c[:, 0] + radius, c[:, 1] + radius], axis=1)[owner]
+            bounds = shapely.bounds(geoms).reshape(-1, 4)
+            # bounding boxes inside the patch intersect it, boxes strictly apart do not; GEOS for the rest
+            inside = ((bounds[:, 0] >= patch[:, 0]) & (bounds[:, 1] >= patch[:, 1]) & (bounds[:, 2] <= patch[:, 2])
+                      & (bounds[:, 3] <= patch[:, 3]))
+            apart = ((bounds[:, 2] < patch[:, 0]) | (bounds[:, 3] < patch[:, 1]) | (bounds[:, 0] > patch[:, 2])
+                     | (bounds[:, 1] > patch[:, 3]))
+            near = inside.copy()
+            ask = ~inside & ~apart
+            if ask.any():
+                p = patch[ask]
+                near[ask] = shapely.intersects(geoms[ask], shapely.box(p[:, 0], p[:, 1], p[:, 2], p[:, 3]))
             shapely.prepare(geoms[near])
-            bounds = np.full((len(geoms), 4), np.nan)
-            bounds[near] = shapely.bounds(geoms[near]).reshape(-1, 4)
         else:
             near = np.zeros(0, dtype=bool)
             bounds = np.empty((0, 4))
@@ -171,33 +179,44 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
     test (``shapely.contains_xy`` on the prepared polygons, boundary excluded, as NAVSIM) runs once over
     the pairs of all scenes, and the flags are reduced from the hits with ``bincount``.
     """
-    pts_all, poly_all, box_off, flags = [], [], 0, []
-    lane_l, drv_l, route_l, inter_l = [], [], [], []
-    geoms, poly_off = [], 0
-    shapes = []
-    for m, c, r in zip(maps, coords, rear_axle):
-        boxes = c.shape[:2]
-        pts = np.concatenate([c, r[..., None, :]], axis=-2).reshape(-1, 2)
-        wanted = np.tile(m.wanted_by_point, (boxes[0] * boxes[1], 1))
-        pi, gi = m.candidate_pairs(pts, wanted)
-        pts_all.append(pts[pi])
-        poly_all.append(gi + poly_off)
-        flags.append(pi + box_off * _POINTS_PER_BOX)
-        geoms.append(m.geometries)
-        lane_l.append(m.is_lane)
-        drv_l.append(m.is_drivable)
-        route_l.append(m.is_route)
-        inter_l.append(m.is_intersection)
-        poly_off += len(m.geometries)
-        box_off += boxes[0] * boxes[1]
-        shapes.append(boxes)
-    n_boxes = box_off
-    point_idx = np.concatenate(flags) if flags else np.empty(0, dtype=np.int64)
-    poly_idx = np.concatenate(poly_all) if poly_all else np.empty(0, dtype=np.int64)
+    if not maps:
+        return [], []
+    if len({c.shape[1] for c in coords}) > 1:  # proposals of different lengths: one map at a time
+        parts = [ego_areas_of_maps([m], [c], [r]) for m, c, r in zip(maps, coords, rear_axle)]
+        return [p[0][0] for p in parts], [p[1][0] for p in parts]
+    shapes = [c.shape[:2] for c in coords]
+    sizes = np.array([c.shape[0] for c in coords], dtype=np.int64)
+    steps = coords[0].shape[1]
+    k = steps * _POINTS_PER_BOX  # points per proposal, box-major
+    pts = np.concatenate([np.concatenate(coords), np.concatenate(rear_axle)[..., None, :]], axis=-2)
+    pts = pts.reshape(-1, k, 2)
+    n_boxes = len(pts) * steps
+    n_poly = np.array([len(m.geometries) for m in maps], dtype=np.int64)
+    poly_off = np.cumsum(n_poly) - n_poly
+    geoms = np.concatenate([m.geometries for m in maps])
+    bounds = np.concatenate([m.bounds for m in maps]).reshape(-1, 4)
+    wanted = np.concatenate([m.wanted_by_point for m in maps], axis=1)  # (6, n_polygons)
+    # (proposal, polygon of its scene) pairs whose bounding boxes meet, then (point, polygon) pairs: the only
+    # pairs where the polygon can contain the point (the exact test follows, over all scenes at once)
+    prop_map = np.repeat(np.arange(len(maps)), sizes)
+    count = n_poly[prop_map]
+    pp = np.repeat(np.arange(len(pts)), count)
+    gg = poly_off[prop_map][pp] + (np.arange(len(pp)) - (np.cumsum(count) - count)[pp])
+    lo, hi = pts.min(axis=1), pts.max(axis=1)
+    b = bounds[gg]
+    meet = (b[:, 0] <= hi[pp, 0]) & (b[:, 2] >= lo[pp, 0]) & (b[:, 1] <= hi[pp, 1]) & (b[:, 3] >= lo[pp, 1])
+    pp, gg, b = pp[meet], gg[meet], b[meet]
+    x, y = pts[pp, :, 0], pts[pp, :, 1]  # (pairs, k)
+    near = (x >= b[:, 0, None]) & (x <= b[:, 2, None]) & (y >= b[:, 1, None]) & (y <= b[:, 3, None])
+    near &= wanted[np.arange(k) % _POINTS_PER_BOX][:, gg].T
+    pair, kk = np.nonzero(near)
+    point_idx = pp[pair] * k + kk  # = box * 6 + which point of the box
+    poly_idx = gg[pair]
     if len(point_idx):
-        xy = np.concatenate(pts_all)
-        hit = shapely.contains_xy(np.concatenate(geoms)[poly_idx], xy[:, 0], xy[:, 1])
+        hit = shapely.contains_xy(geoms[poly_idx], x[pair, kk], y[pair, kk])
         point_idx, poly_idx = point_idx[hit], poly_idx[hit]
+    lane_l, drv_l, route_l, inter_l = ([getattr(m, f) for m in maps]
+                                       for f in ("is_lane", "is_drivable", "is_route", "is_intersection"))
     is_lane, is_drv, is_route, is_inter = (np.concatenate(v) if v else np.empty(0, dtype=bool)
                                            for v in (lane_l, drv_l, route_l, inter_l))
     box, which = point_idx // _POINTS_PER_BOX, point_idx % _POINTS_PER_BOX
@@ -229,11 +248,12 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
 
 
 def _polygons(polys: list[MapPolygon]) -> np.ndarray:
-    """Shapely polygons of many map polygons in two vectorised calls (rings, then polygons of rings)."""
+    """Shapely polygons of many map polygons in one vectorised call (rings closed as ``linearrings`` does)."""
     rings = [r for p in polys for r in (p.exterior, *p.interiors)]
     if not rings:
         return np.empty(0, dtype=object)
-    ring_idx = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
-    shells = shapely.linearrings(np.concatenate(rings), indices=ring_idx)
-    poly_idx = np.repeat(np.arange(len(polys)), [1 + len(p.interiors) for p in polys])
-    return shapely.polygons(shells, indices=poly_idx)
+    ring_off = np.zeros(len(rings) + 1, dtype=np.int64)
+    np.cumsum([len(r) for r in rings], out=ring_off[1:])
+    poly_off = np.zeros(len(polys) + 1, dtype=np.int64)
+    np.cumsum([1 + len(p.interiors) for p in polys], out=poly_off[1:])
+    return shapely.from_ragged_array(shapely.GeometryType.POLYGON, np.concatenate(rings), (ring_off, poly_off))
