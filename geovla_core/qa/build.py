@@ -24,7 +24,8 @@ from ..errors import DatasetError, GeovlaError
 from .categories import ID_PREFIX, builtin_categories
 from .records import IMAGE_DIR, RECORDS_FILE, QARecord, write_records
 from .sampling import Sample, draw_samples
-from .scan import JPEG_QUALITY, SceneFacts, ScanTask, encode_chunk, encode_jpeg, fact_based, link_or_copy, scan_chunk, scan_scene
+from .scan import (JPEG_QUALITY, SceneFacts, ScanTask, encode_chunk, encode_jpeg, fact_based, link_or_copy, plan_chunks,
+                   scan_chunk, scan_scene)
 from .scene import QAScene
 
 __all__ = ["BuildResult", "select_generators", "build_records", "build_dataset", "build_from_scene_dataset",
@@ -148,9 +149,10 @@ def build_from_scene_dataset(
         raise DatasetError(f"{scenes_dir}: no scenes" + (f" in split {split!r}" if split else ""))
     names = tuple(generators) if generators else None
     step = max(1, min(SCAN_CHUNK, math.ceil(total / (4 * max(1, workers)))))
-    tasks = [ScanTask(str(Path(scenes_dir)), split, a, min(a + step, total), kind, names, int(seed))
-             for a in range(0, total, step)]
-    with get_executor(executor, workers) as ex:
+    maps = [str(r.get("map", "")) for r in ds.summaries[:total]]
+    tasks = [ScanTask(str(Path(scenes_dir)), split, chunk, kind, names, int(seed))
+             for chunk in plan_chunks(maps, workers, step)]
+    with get_executor(executor, workers, affinity=True) as ex:
         bar = progress(total=total, desc="scenes", unit="scene") if progress is not None else None
         facts: list[SceneFacts] = []
         for chunk in _unwrap(ex.map(scan_chunk, tasks)):
@@ -159,6 +161,7 @@ def build_from_scene_dataset(
                 bar.update(len(chunk))
         if bar is not None:
             bar.close()
+        facts.sort(key=lambda f: f.index)
         last: dict[int, QAScene] = {}
 
         def resolve(i: int, gen: Any) -> Any:  # a plugin generator that reads the scene itself
@@ -231,7 +234,8 @@ def _write_images(image_dir: Path, sources: dict[str, tuple[str, Any]], progress
             for (token, _), data in zip(encode, threads.map(lambda ts: encode_jpeg(*ts), encode)):
                 done(token, data)
     else:
-        chunks = [encode[a:a + IMAGE_CHUNK] for a in range(0, len(encode), IMAGE_CHUNK)]
+        step = max(1, min(IMAGE_CHUNK, math.ceil(len(encode) / (4 * getattr(pool, "workers", 2)))))
+        chunks = [encode[a:a + step] for a in range(0, len(encode), step)]
         for chunk, datas in zip(chunks, _unwrap(pool.map(encode_chunk, chunks))):
             for (token, _), data in zip(chunk, datas):
                 done(token, data)

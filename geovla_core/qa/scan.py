@@ -69,15 +69,37 @@ def scan_scene(scene: QAScene, index: int, groups: Mapping[str, Sequence[tuple[s
 
 @dataclass(frozen=True)
 class ScanTask:
-    """Scenes ``start``..``stop`` (indices into the split) of a scene dataset directory."""
+    """Some scenes (indices into the split) of a scene dataset directory."""
 
     root: str
     split: str | None
-    start: int
-    stop: int
+    indices: tuple[int, ...]
     kind: str
     generators: tuple[str, ...] | None
     seed: int
+
+
+def plan_chunks(map_names: Sequence[str], workers: int, step: int) -> list[tuple[int, ...]]:
+    """Scene indices in chunks of at most ``step``, dealt so that task ``j`` on worker ``j % workers`` (the
+    local executor's affinity) gives each worker one contiguous run of maps: a map is loaded by one worker,
+    or two where a run ends, instead of by every worker. Empty chunks pad the shorter runs."""
+    order = sorted(range(len(map_names)), key=lambda i: (map_names[i], i))
+    workers = max(1, workers)
+    size = -(-len(order) // workers)
+    runs = [order[w * size:(w + 1) * size] for w in range(workers)]
+    per_run = []
+    for run in runs:
+        chunks, cur = [], []
+        for i in run:
+            if cur and (len(cur) == step or map_names[i] != map_names[cur[-1]]):
+                chunks.append(tuple(cur))
+                cur = []
+            cur.append(i)
+        if cur:
+            chunks.append(tuple(cur))
+        per_run.append(chunks)
+    depth = max(len(c) for c in per_run)
+    return [per_run[w][j] if j < len(per_run[w]) else () for j in range(depth) for w in range(workers)]
 
 
 _DATASETS: dict[tuple[str, str | None], Any] = {}
@@ -118,7 +140,7 @@ def scan_chunk(task: ScanTask) -> list[SceneFacts]:
     ds = _dataset(task.root, task.split)
     groups = select_generators(task.kind, task.generators)
     out = []
-    for i in range(task.start, task.stop):
+    for i in task.indices:
         qs, source = load_qa_scene(ds, i)
         out.append(scan_scene(qs, i, groups, task.seed, source))
     return out
