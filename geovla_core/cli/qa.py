@@ -64,7 +64,7 @@ def run_build(args: argparse.Namespace) -> int:
                                       kind=args.kind, seed=args.seed, generators=names, executor=args.executor,
                                       workers=args.workers, progress=tqdm, overwrite=args.overwrite)
     counts = ", ".join(f"{c} {k}" for c, k in result.counts.items())
-    print(f"wrote {len(result.records)} {args.kind} Geo-QA records ({counts}) and {result.images} images to {result.out}")
+    print(f"wrote {sum(result.counts.values())} {args.kind} Geo-QA records ({counts}) and {result.images} images to {result.out}")
     return 0
 
 

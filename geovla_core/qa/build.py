@@ -16,19 +16,20 @@ import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from ..atomic import AtomicDir, prepare_target
 from ..errors import DatasetError, GeovlaError
 from .categories import ID_PREFIX, builtin_categories
-from .records import IMAGE_DIR, RECORDS_FILE, QARecord, write_records
+from .records import IMAGE_DIR, RECORDS_FILE, QARecord, read_records, write_records
 from .sampling import Sample, draw_samples
 from .scan import (JPEG_QUALITY, SceneFacts, ScanTask, encode_chunk, encode_jpeg, fact_based, link_or_copy, plan_chunks,
                    scan_chunk, scan_scene)
 from .scene import QAScene
 
-__all__ = ["BuildResult", "select_generators", "build_records", "build_dataset", "build_from_scene_dataset",
+__all__ = ["BuildResult", "select_generators", "build_records", "iter_records", "build_dataset", "build_from_scene_dataset",
            "JPEG_QUALITY"]
 
 SCAN_CHUNK = 128  # scenes per executor task: large enough that a task's overhead is noise
@@ -39,10 +40,16 @@ OWNED = (RECORDS_FILE, IMAGE_DIR, BUILD_INFO)  # what marks a directory as a Geo
 
 @dataclass(frozen=True)
 class BuildResult:
+    """What a build wrote; ``records`` are read back from ``out`` when first asked for (a large build
+    does not keep them in memory)."""
+
     out: Path
-    records: list[QARecord]
     counts: dict[str, int]
     images: int
+
+    @cached_property
+    def records(self) -> list[QARecord]:
+        return read_records(self.out, check_images=False)
 
 
 def select_generators(kind: str, names: Sequence[str] | None = None) -> dict[str, list[tuple[str, Any]]]:
@@ -71,15 +78,17 @@ def select_generators(kind: str, names: Sequence[str] | None = None) -> dict[str
 
 
 def build_records(samples: Sequence[Sample], kind: str) -> list[QARecord]:
+    return list(iter_records(samples, kind))
+
+
+def iter_records(samples: Iterable[Sample], kind: str) -> Iterator[QARecord]:
     prefix = ID_PREFIX[kind]
-    return [
-        QARecord(
+    for i, s in enumerate(samples):
+        yield QARecord(
             id=f"{prefix}_{i:06d}", image=f"{IMAGE_DIR}/{s.scene.token}.jpg", category=s.category,
             question=s.pair.question, answer=s.pair.answer, truth=dict(s.pair.truth),
             extra={"scene": s.scene.token, "generator": s.generator},
         )
-        for i, s in enumerate(samples)
-    ]
 
 
 def _image_source(scene: QAScene) -> tuple[str, Any]:
@@ -198,16 +207,17 @@ def _draw(facts: list[SceneFacts], groups, n: int, seed: int, progress, resolve)
 
 def _finish(out: Path, overwrite: bool, samples: list[Sample], groups, kind: str, progress, pool,
             info: dict) -> BuildResult:
-    records = build_records(samples, kind)
     with AtomicDir(out, overwrite=overwrite, owned=OWNED, what="Geo-QA dataset") as tmp:
         by_token = {s.scene.token: s.scene.image for s in samples}
         _write_images(tmp.path / IMAGE_DIR, by_token, progress, pool)
-        write_records(tmp.path / RECORDS_FILE, records)
-        counts = {c: sum(1 for r in records if r.category == c) for c in groups}
+        write_records(tmp.path / RECORDS_FILE, iter_records(samples, kind))
+        counts = dict.fromkeys(groups, 0)
+        for s in samples:
+            counts[s.category] += 1
         info = {**info, "images": len(by_token),
                 "generators": {c: [name for name, _ in g] for c, g in groups.items()}, "counts": counts}
         (tmp.path / BUILD_INFO).write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
-    return BuildResult(out, records, counts, len(by_token))
+    return BuildResult(out, counts, len(by_token))
 
 
 def _write_images(image_dir: Path, sources: dict[str, tuple[str, Any]], progress, pool) -> None:
