@@ -21,7 +21,7 @@ from .command import navsim_command
 from .frames import EGO_LENGTH, EGO_WIDTH, REAR_AXLE_TO_CENTER, world_to_ego_poses
 from .idm import IDMParams, Rollout, Vehicle, simulate_many, speed_profile
 from .labels import classify_expert
-from .routing import (STEP_M, LanePath, chain_path, lane_change_path, maneuver_candidates, random_chain_backward,
+from .routing import (STEP_M, LanePath, cached_chain_path, lane_change_path, maneuver_candidates, random_chain_backward,
                       random_chain_forward)
 from .scene import PAST_FRAMES, PAST_INTERVAL_S, TRACK_FRAMES, AgentTracks, MapRef, Route, Scene
 
@@ -85,7 +85,7 @@ def _ego_path(rmap: RoadMap, maneuver: str, rng: np.random.Generator, v_nom: flo
         return (path, s_start) if path is not None else None
     back = random_chain_backward(rmap, pick, 60.0, rng)
     chain = random_chain_forward(rmap, pick, 260.0, rng, first=back + [pick])
-    path = chain_path(rmap, chain)
+    path = cached_chain_path(rmap, chain)
     s_key = _length(rmap, back)
     if maneuver == "straight":
         s_event = rng.uniform(s_key, s_key + rmap.lanes[pick].length)
@@ -121,7 +121,7 @@ def _spawn_agents(rmap: RoadMap, ego: Vehicle, n: int, cfg: GeneratorConfig, rng
             path = ego.path
         else:
             lane = near[int(rng.integers(len(near)))]
-            path = chain_path(rmap, random_chain_forward(rmap, lane, 220.0, rng))
+            path = cached_chain_path(rmap, random_chain_forward(rmap, lane, 220.0, rng))
             s0 = rng.uniform(0.0, rmap.lanes[lane].length)
         centre = path.at(s0)[0]
         if min(float(np.linalg.norm(centre - t)) for t in taken) < 9.0:
@@ -236,7 +236,7 @@ def _assemble(map_ref: MapRef, token: str, d: _Draw, roll: Rollout) -> Scene | N
 
     s_hist0 = s_e[anchor_step - HISTORY_STEPS]
     k0 = int(max(0.0, s_hist0 - 10.0) // STEP_M)
-    route_pts = path.points[k0::2]
+    route_pts = np.array(path.points[k0::2])  # a copy: the path may be shared (cached_chain_path)
     if len(route_pts) < 2:
         return None
     route = Route(path.lanes_between(s_hist0, path.length), route_pts)

@@ -93,33 +93,32 @@ def _ray_boxes(cam: Camera, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.nd
     origin = cam.position
     sx, sy = np.array([-0.5, 0.5, 0.5, -0.5]), np.array([-0.5, -0.5, 0.5, 0.5])
     M = len(boxes.headings)
-    rot = np.zeros((M, 2))  # cos, sin of each box's heading
-    o = np.zeros((M, 3))  # the camera in each box's frame
-    lo, hi = np.zeros((M, 3)), np.zeros((M, 3))
+    cx, cy = boxes.centers[:, 0], boxes.centers[:, 1]
+    L, W, H = boxes.sizes[:, 0], boxes.sizes[:, 1], boxes.sizes[:, 2]
+    c, s = np.cos(boxes.headings), np.sin(boxes.headings)
+    fx, fy = sx[None, :] * L[:, None], sy[None, :] * W[:, None]  # (M, 4) footprint corners, box frame
+    corners = np.stack([np.tile(cx[:, None] + c[:, None] * fx - s[:, None] * fy, 2),
+                        np.tile(cy[:, None] + s[:, None] * fx + c[:, None] * fy, 2),
+                        np.repeat(np.column_stack([np.zeros(M), H]), 4, axis=1)], axis=-1)  # (M, 8, 3)
+    uv, depth, _ = cam.project(corners.reshape(-1, 3), scale=cam.config.supersample)
+    uv, depth = uv.reshape(M, 8, 2), depth.reshape(M, 8)
+    relx, rely = origin[0] - cx, origin[1] - cy
+    rot = np.column_stack([c, s])  # cos, sin of each box's heading
+    o = np.column_stack([c * relx + s * rely, -s * relx + c * rely, np.full(M, origin[2])])  # camera, box frame
+    lo = np.column_stack([-L / 2, -W / 2, np.zeros(M)])
+    hi = np.column_stack([L / 2, W / 2, H])
     rays_of, box_of = [], []
     for m in range(M):
-        (cx, cy), hd, (L, W, H) = boxes.centers[m], boxes.headings[m], boxes.sizes[m]
-        c, s = np.cos(hd), np.sin(hd)
-        fx, fy = sx * L, sy * W
-        corners = np.column_stack([np.tile(cx + c * fx - s * fy, 2), np.tile(cy + s * fx + c * fy, 2),
-                                   np.repeat([0.0, H], 4)])
-        uv, depth, _ = cam.project(corners, scale=cam.config.supersample)
-        if (depth <= 0.05).all() or depth.min() > cam.config.max_range:
+        if (depth[m] <= 0.05).all() or depth[m].min() > cam.config.max_range:
             continue
-        if (depth > 0.05).all():
-            u0, v0 = np.floor(np.clip(uv.min(axis=0), 0, [w, h])).astype(int)
-            u1, v1 = np.ceil(np.clip(uv.max(axis=0), 0, [w, h])).astype(int)
+        if (depth[m] > 0.05).all():
+            u0, v0 = np.floor(np.clip(uv[m].min(axis=0), 0, [w, h])).astype(int)
+            u1, v1 = np.ceil(np.clip(uv[m].max(axis=0), 0, [w, h])).astype(int)
             if u1 <= u0 or v1 <= v0:
                 continue
-            vv, uu = np.mgrid[v0:v1, u0:u1]
-            idx = (vv * w + uu).ravel()
+            idx = ((np.arange(v0, v1) * w)[:, None] + np.arange(u0, u1)[None, :]).ravel()
         else:  # straddles the image plane: test every ray
             idx = np.arange(P)
-        rel = origin[:2] - (cx, cy)
-        rot[m] = c, s
-        o[m] = c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], origin[2]
-        lo[m] = -L / 2, -W / 2, 0.0
-        hi[m] = L / 2, W / 2, H
         rays_of.append(idx)
         box_of.append(np.full(len(idx), m))
     if not rays_of:
@@ -137,12 +136,13 @@ def _ray_boxes(cam: Camera, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.nd
     tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
     t_near, t_far = tmin.max(axis=1), tmax.min(axis=1)
     hit = (t_near <= t_far) & (t_near > 1e-6)
-    t = np.where(hit, t_near, np.inf)
-    face = np.argmax(tmin, axis=1)
+    hits = np.flatnonzero(hit)
+    if not len(hits):
+        return t_best, k_best, face_best
+    t, face, idx, bm = t_near[hits], np.argmax(tmin[hits], axis=1), idx[hits], bm[hits]
     order = np.lexsort((bm, t, idx))  # per ray: nearest first, then the lowest box index
     idx_o = idx[order]
     first = order[np.flatnonzero(np.r_[True, idx_o[1:] != idx_o[:-1]])]
-    first = first[np.isfinite(t[first])]
     sel = idx[first]
     t_best[sel], k_best[sel], face_best[sel] = t[first], bm[first], face[first]
     return t_best, k_best, face_best

@@ -11,6 +11,7 @@ here rather than in ``maps/``.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ from geovla_core.maps.geometry import arc_lengths, concat_polylines
 from .frames import wrap_angle
 
 __all__ = ["STEP_M", "TURN_DEG", "LanePath", "lane_turn", "random_chain_forward", "random_chain_backward",
-           "chain_path", "lane_change_path", "maneuver_candidates"]
+           "chain_path", "cached_chain_path", "lane_change_path", "maneuver_candidates"]
 
 STEP_M = 1.0
 TURN_DEG = 35.0
@@ -143,6 +144,29 @@ def chain_path(rmap: RoadMap, chain: list[str]) -> LanePath:
     return _finish(rmap, pts, chain, idx)
 
 
+_PATHS: "weakref.WeakKeyDictionary[RoadMap, dict[tuple[str, ...], LanePath]]" = weakref.WeakKeyDictionary()
+_PATHS_PER_MAP = 4096  # distinct chains kept per map (a few MB); the cache starts over when full
+
+
+def cached_chain_path(rmap: RoadMap, chain: list[str]) -> LanePath:
+    """:func:`chain_path`, kept per map and chain (generated scenes draw the same chains again and
+    again). The arrays of the returned path are read-only: it is shared, so a caller copies to change it."""
+    paths = _PATHS.get(rmap)
+    if paths is None:
+        paths = _PATHS[rmap] = {}
+    key = tuple(chain)
+    path = paths.get(key)
+    if path is None:
+        if len(paths) >= _PATHS_PER_MAP:
+            paths.clear()
+        path = chain_path(rmap, chain)
+        for a in (path.points, path.heading, path.curvature, path.speed_limit, path.lane_index):
+            a.setflags(write=False)
+        path.lane_ids = tuple(path.lane_ids)
+        paths[key] = path
+    return path
+
+
 def _smoothstep(u: np.ndarray) -> np.ndarray:
     u = np.clip(u, 0.0, 1.0)
     return u * u * u * (10 - 15 * u + 6 * u * u)  # quintic: zero velocity and acceleration at both ends
@@ -153,8 +177,8 @@ def lane_change_path(rmap: RoadMap, chain_a: list[str], chain_b: list[str], s_st
     """Drive ``chain_a`` up to ``s_start``, move across to ``chain_b`` over ``change_len`` metres
     (quintic blend of the two centerlines), then follow ``chain_b``. None if the two chains are not
     side by side over the change (centerlines more than 6 m apart) or too short."""
-    pa = chain_path(rmap, chain_a)
-    pb = chain_path(rmap, chain_b)
+    pa = cached_chain_path(rmap, chain_a)
+    pb = cached_chain_path(rmap, chain_b)
     ka0, ka1 = int(s_start / STEP_M), int((s_start + change_len) / STEP_M)
     if ka1 >= len(pa.points) - 1 or ka0 < 0:
         return None
@@ -178,9 +202,11 @@ def lane_change_path(rmap: RoadMap, chain_a: list[str], chain_b: list[str], s_st
     mid = s_start + change_len / 2.0
     on_a = s < mid
     ka = np.clip(np.floor(s / STEP_M).astype(int), 0, len(pa.lane_index) - 1)
-    sb_all = shapely.line_locate_point(line_b, shapely.points(pts))
+    li = pa.lane_index[ka].copy()
+    on_b = np.flatnonzero(~on_a)  # located on chain_b only where its lanes are used
+    sb_all = shapely.line_locate_point(line_b, shapely.points(pts[on_b]))
     kb = np.clip(np.floor(sb_all / STEP_M).astype(int), 0, len(pb.lane_index) - 1)
-    li = np.where(on_a, pa.lane_index[ka], len(chain_a) + pb.lane_index[kb])
+    li[on_b] = len(chain_a) + pb.lane_index[kb]
     return _finish(rmap, pts, list(chain_a) + list(chain_b), li)
 
 
