@@ -62,4 +62,16 @@ def closed_rings(coords: np.ndarray) -> np.ndarray:
 
 def polygons(coords: np.ndarray) -> np.ndarray:
     """Shapely polygons (object array of shape ``coords.shape[:-2]``) from box coordinates."""
-    return shapely.polygons(closed_rings(coords))
+    return ring_polygons(closed_rings(coords))
+
+
+def ring_polygons(rings: np.ndarray) -> np.ndarray:
+    """Shapely polygons of ``(..., 5, 2)`` closed rings: the same geometries as ``shapely.polygons(rings)``,
+    built in one ``from_ragged_array`` call (about half the cost)."""
+    flat = np.ascontiguousarray(rings, dtype=np.float64).reshape(-1, 5, 2)
+    n = len(flat)
+    if n == 0:
+        return np.empty(rings.shape[:-2], dtype=object)
+    out = shapely.from_ragged_array(shapely.GeometryType.POLYGON, flat.reshape(-1, 2),
+                                    (np.arange(0, 5 * n + 1, 5), np.arange(n + 1)))
+    return out.reshape(rings.shape[:-2])

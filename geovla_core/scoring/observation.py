@@ -13,7 +13,7 @@ import numpy as np
 import shapely
 
 from .constants import AGENT_TYPES, NUM_OBSERVATION_FRAMES
-from .ego_box import CENTER, box_coords, polygons
+from .ego_box import CENTER, box_coords, polygons, ring_polygons
 from .scene import Track
 
 
@@ -185,7 +185,7 @@ class Observation:
             inp, ent = inp[near], ent[near]
         if len(inp) == 0:
             return empty, empty
-        cand = geoms[inp] if geoms.dtype == object else shapely.polygons(geoms[inp])
+        cand = geoms[inp] if geoms.dtype == object else ring_polygons(geoms[inp])
         shapely.prepare(cand)
         hit = shapely.intersects(cand, self.polygons_of(ent))
         order = np.lexsort((ent[hit], inp[hit]))

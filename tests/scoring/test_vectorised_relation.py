@@ -20,3 +20,32 @@ def test_relative_angles_match_the_scalar_form_bit_for_bit():
     scalar = np.array([relative_angle(*t) for t in zip(ex, ey, eh, ax, ay)])
     assert np.isnan(scalar).sum() > 50
     assert ((vec == scalar) | (np.isnan(vec) & np.isnan(scalar))).all()
+
+
+def test_contacts_classified_together_match_one_at_a_time():
+    """``classify_many`` (the batch form the scorer uses) gives :func:`classify`'s type for every contact."""
+    from geovla_core.scoring.ego_box import ego_coords
+    from geovla_core.scoring.metrics.collision import classify, classify_many
+    from geovla_core.scoring.observation import Observation
+    from geovla_core.scoring.scene import Track
+
+    rng = np.random.default_rng(1)
+    tracks = []
+    for i in range(40):
+        states = np.full((51, 5), np.nan)
+        states[:, :2] = rng.normal(size=2) * 4
+        states[:, 2] = rng.uniform(-3, 3)
+        states[:, 3:] = rng.normal(size=2) * (i % 3)  # some objects stopped
+        tracks.append(Track(f"t{i}", ("vehicle", "pedestrian", "barrier")[i % 3], 4.0, 1.8, 1.5, states))
+    obs = Observation.from_tracks(tracks)
+    n = 3000
+    entries = rng.integers(0, len(obs.entry_track), n)
+    states = np.zeros((n, 11))
+    states[:, :2] = rng.normal(size=(n, 2)) * 4
+    states[:, 2] = rng.uniform(-4, 4, n)
+    states[:, 3] = np.where(rng.random(n) < 0.2, 0.0, rng.uniform(0, 10, n))
+    coords = ego_coords(states[:, None, :3])[:, 0]
+    batch = classify_many(states, coords, obs, entries)
+    single = [classify(s, c, obs, int(e)) for s, c, e in zip(states, coords, entries)]
+    assert batch == single
+    assert len(set(single)) == 5  # every collision type occurs

@@ -19,7 +19,7 @@ from ..constants import COLLISION_STOPPED_SPEED_THRESHOLD
 from ..drivable import MULTIPLE_LANES, NON_DRIVABLE_AREA
 from ..ego_box import CENTER, EGO_RADIUS, FRONT_LEFT, FRONT_RIGHT
 from ..observation import Observation
-from .relation import is_behind, relative_angle
+from .relation import _BEHIND, is_behind, relative_angle, relative_angles
 
 STOPPED_EGO, STOPPED_TRACK, REAR, FRONT, LATERAL = "stopped_ego", "stopped_track", "rear", "front", "lateral"
 
@@ -49,6 +49,31 @@ def classify(state: np.ndarray, coords: np.ndarray, obs: Observation, entry: int
     return LATERAL
 
 
+def classify_many(states: np.ndarray, coords: np.ndarray, obs: Observation, entries: np.ndarray) -> list[str]:
+    """:func:`classify` of many contacts at once (``states[i]``, ``coords[i]`` the ego at contact ``i`` with
+    entry ``entries[i]``): the same tests with the same float operations, vectorised."""
+    n = len(entries)
+    if n == 0:
+        return []
+    kinds = np.full(n, LATERAL, dtype=object)
+    track = obs.entry_track[entries]
+    speed = np.hypot(states[:, 3], states[:, 4])
+    stopped_ego = speed <= COLLISION_STOPPED_SPEED_THRESHOLD
+    stopped_track = ~obs.is_agent[track] | (obs.first_speed[track] <= COLLISION_STOPPED_SPEED_THRESHOLD)
+    centroids = obs.centroids_of(entries)
+    rear = relative_angles(states[:, 0], states[:, 1], states[:, 2], centroids[:, 0], centroids[:, 1]) > _BEHIND
+    open_ = ~(stopped_ego | stopped_track | rear)
+    front = np.zeros(n, dtype=bool)
+    if open_.any():
+        edge = shapely.linestrings(np.stack([coords[open_, FRONT_LEFT], coords[open_, FRONT_RIGHT]], axis=1))
+        front[open_] = shapely.intersects(edge, obs.polygons_of(entries[open_]))
+    kinds[open_ & front] = FRONT
+    kinds[rear] = REAR
+    kinds[stopped_track] = STOPPED_TRACK
+    kinds[stopped_ego] = STOPPED_EGO
+    return kinds.tolist()
+
+
 def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, ego_rings: np.ndarray,
                            areas: np.ndarray, obs: Observation, groups: np.ndarray | None = None) -> CollisionResult:
     """``ego_rings``: ``(B, T, 5, 2)`` closed rings of the ego boxes (:func:`..ego_box.closed_rings`);
@@ -64,14 +89,16 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, ego_rings: np
     if len(inp) == 0:
         return CollisionResult(scores, first, contacts)
     order = np.lexsort((ent, inp // t, inp % t))  # by step, then proposal
-    centroids = obs.centroids_of(ent)  # every hit's object centroid in one call
+    inp, ent = inp[order], ent[order]
+    kinds = classify_many(states.reshape(-1, states.shape[-1])[inp], coords.reshape(-1, *coords.shape[2:])[inp],
+                          obs, ent)
+    tracks = obs.entry_track[ent]
     ignored: list[set[int]] = [set() for _ in range(b)]
-    for i in order:
-        p, step, e = int(inp[i] // t), int(inp[i] % t), int(ent[i])
-        track = int(obs.entry_track[e])
+    for i in range(len(inp)):
+        p, step, e, track = int(inp[i] // t), int(inp[i] % t), int(ent[i]), int(tracks[i])
         if track in ignored[p]:
             continue
-        kind = classify(states[p, step], coords[p, step], obs, e, centroids[i])
+        kind = kinds[i]
         in_bad_area = bool(areas[p, step, MULTIPLE_LANES] or areas[p, step, NON_DRIVABLE_AREA])
         at_fault = kind in (FRONT, STOPPED_TRACK) or (kind == LATERAL and in_bad_area)
         contacts[p].append({"step": step, "token": obs.tokens[track], "type": kind, "at_fault": at_fault})
