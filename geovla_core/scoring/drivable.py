@@ -146,6 +146,34 @@ class DrivableMap:
         return np.nonzero(near)
 
     @functools.cached_property
+    def rectangles(self) -> np.ndarray:
+        """``(n_polygons, 8)``: per polygon an oriented rectangle holding all its vertices (origin = its first
+        vertex, unit axis along the vertices' principal direction, min / max extent along and across it),
+        a tighter box than the bounds for the roads that do not run along x or y (:func:`_inside_rectangles`)."""
+        n = len(self.geometries)
+        out = np.zeros((n, 8))
+        out[:, 2] = 1.0
+        out[:, 4::2], out[:, 5::2] = -np.inf, np.inf  # no vertices: nothing is rejected
+        if n == 0:
+            return out
+        xy, idx = shapely.get_coordinates(self.geometries, return_index=True)
+        count = np.bincount(idx, minlength=n)
+        has = np.flatnonzero(count)
+        first = np.searchsorted(idx, has)
+        origin = np.zeros((n, 2))
+        origin[has] = xy[first]
+        d = xy - origin[idx]
+        mean = np.stack([np.bincount(idx, d[:, k], minlength=n) for k in range(2)], axis=1) / np.maximum(count, 1)[:, None]
+        c = d - mean[idx]
+        sxx, syy, sxy = (np.bincount(idx, w, minlength=n) for w in (c[:, 0] ** 2, c[:, 1] ** 2, c[:, 0] * c[:, 1]))
+        theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+        out[:, :2], out[:, 2], out[:, 3] = origin, np.cos(theta), np.sin(theta)
+        u, v = _along_across(d, out[idx])
+        out[has, 4], out[has, 5] = np.minimum.reduceat(u, first), np.maximum.reduceat(u, first)
+        out[has, 6], out[has, 7] = np.minimum.reduceat(v, first), np.maximum.reduceat(v, first)
+        return out
+
+    @functools.cached_property
     def wanted_by_point(self) -> np.ndarray:
         """``(6, n_polygons)``: which polygons matter for each of the six box points of
         :func:`ego_areas_of_maps` (corners: lanes and drivable polygons; centre: on-route lanes; rear axle:
@@ -160,12 +188,32 @@ class DrivableMap:
         return self.points_in_polygons(points)[..., self.intersection_idx].any(axis=-1)
 
 
+def _along_across(d: np.ndarray, rect: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coordinates of offsets ``d`` (from each rectangle's origin) along and across its axis."""
+    return d[:, 0] * rect[:, 2] + d[:, 1] * rect[:, 3], d[:, 1] * rect[:, 2] - d[:, 0] * rect[:, 3]
+
+
+# a point this far outside a polygon's vertex rectangle (computed the same way) is outside the polygon: the
+# rounding of either side is ~1e-10 m at UTM coordinates, so no point inside is ever rejected
+_RECT_MARGIN = 1e-6
+
+
+def _inside_rectangles(x: np.ndarray, y: np.ndarray, rect: np.ndarray) -> np.ndarray:
+    """``(pairs, k)``: points ``(x, y)[i, j]`` not certainly outside the polygon of ``rect[i]``."""
+    dx, dy = x - rect[:, 0, None], y - rect[:, 1, None]
+    ax, ay = rect[:, 2, None], rect[:, 3, None]
+    u, v = dx * ax + dy * ay, dy * ax - dx * ay
+    return ((u >= rect[:, 4, None] - _RECT_MARGIN) & (u <= rect[:, 5, None] + _RECT_MARGIN)
+            & (v >= rect[:, 6, None] - _RECT_MARGIN) & (v <= rect[:, 7, None] + _RECT_MARGIN))
+
+
 def _flags(n: int, idx: np.ndarray) -> np.ndarray:
     out = np.zeros(n, dtype=bool)
     out[idx] = True
     return out
 
 
+_WINDOW_STEPS = 8  # boxes per bounding-box window of a proposal in :func:`ego_areas_of_maps`
 # points per ego box in :func:`ego_areas_of_maps`: the five box points (FL, RL, RR, FR, centre), the rear axle
 _POINTS_PER_BOX = 6
 
@@ -175,7 +223,8 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
     """:meth:`DrivableMap.ego_areas` and :meth:`DrivableMap.in_intersection` (of the rear axle) for many
     scenes at once: ``coords[i]`` is ``(B_i, T, 5, 2)`` on ``maps[i]``, ``rear_axle[i]`` ``(B_i, T, 2)``.
 
-    Candidate (point, polygon) pairs come from a bounding-box test per map; the exact point-in-polygon
+    Candidate (point, polygon) pairs come from bounding-box tests (per window of boxes, then per point) and
+    the polygon's vertex rectangle (:attr:`DrivableMap.rectangles`); the exact point-in-polygon
     test (``shapely.contains_xy`` on the prepared polygons, boundary excluded, as NAVSIM) runs once over
     the pairs of all scenes, and the flags are reduced from the hits with ``bincount``.
     """
@@ -196,21 +245,31 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
     geoms = np.concatenate([m.geometries for m in maps])
     bounds = np.concatenate([m.bounds for m in maps]).reshape(-1, 4)
     wanted = np.concatenate([m.wanted_by_point for m in maps], axis=1)  # (6, n_polygons)
-    # (proposal, polygon of its scene) pairs whose bounding boxes meet, then (point, polygon) pairs: the only
-    # pairs where the polygon can contain the point (the exact test follows, over all scenes at once)
-    prop_map = np.repeat(np.arange(len(maps)), sizes)
+    # (window of a proposal, polygon of its scene) pairs whose bounding boxes meet, then (point, polygon)
+    # pairs: the only pairs where the polygon can contain the point (the exact test follows, over all scenes
+    # at once). A window is _WINDOW_STEPS consecutive boxes: a tighter box than the whole proposal's, so
+    # far fewer (point, polygon) candidates where a proposal runs along many polygons
+    w = min(_WINDOW_STEPS, steps) * _POINTS_PER_BOX
+    n_win = -(-k // w)
+    padded = np.concatenate([pts, np.repeat(pts[:, -1:], n_win * w - k, axis=1)], axis=1)  # last point again
+    win = padded.reshape(len(pts) * n_win, w, 2)
+    real = (np.arange(n_win * w) < k).reshape(n_win, w)  # (window of a proposal, point): not padding
+    prop_map = np.repeat(np.arange(len(maps)), sizes * n_win)
     count = n_poly[prop_map]
-    pp = np.repeat(np.arange(len(pts)), count)
+    pp = np.repeat(np.arange(len(win)), count)
     gg = poly_off[prop_map][pp] + (np.arange(len(pp)) - (np.cumsum(count) - count)[pp])
-    lo, hi = pts.min(axis=1), pts.max(axis=1)
+    lo, hi = win.min(axis=1), win.max(axis=1)
     b = bounds[gg]
     meet = (b[:, 0] <= hi[pp, 0]) & (b[:, 2] >= lo[pp, 0]) & (b[:, 1] <= hi[pp, 1]) & (b[:, 3] >= lo[pp, 1])
     pp, gg, b = pp[meet], gg[meet], b[meet]
-    x, y = pts[pp, :, 0], pts[pp, :, 1]  # (pairs, k)
+    x, y = win[pp, :, 0], win[pp, :, 1]  # (pairs, w)
     near = (x >= b[:, 0, None]) & (x <= b[:, 2, None]) & (y >= b[:, 1, None]) & (y <= b[:, 3, None])
-    near &= wanted[np.arange(k) % _POINTS_PER_BOX][:, gg].T
+    near &= wanted.T[gg][:, np.arange(w) % _POINTS_PER_BOX]
+    near &= real[pp % n_win]
+    if len(gg):  # the exact test only where the point is inside the polygon's vertex rectangle
+        near &= _inside_rectangles(x, y, np.concatenate([m.rectangles for m in maps])[gg])
     pair, kk = np.nonzero(near)
-    point_idx = pp[pair] * k + kk  # = box * 6 + which point of the box
+    point_idx = (pp[pair] // n_win) * k + (pp[pair] % n_win) * w + kk  # = box * 6 + which point of the box
     poly_idx = gg[pair]
     if len(point_idx):
         hit = shapely.contains_xy(geoms[poly_idx], x[pair, kk], y[pair, kk])
