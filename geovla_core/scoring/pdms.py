@@ -280,7 +280,7 @@ class PDMScorer:
 
     name = "pdms"
 
-    def __init__(self, workers: int = 1, cache_dir: str | os.PathLike | None = None, chunk_size: int = 64,
+    def __init__(self, workers: int = 1, cache_dir: str | os.PathLike | None = None, chunk_size: int = 128,
                  progress: bool = False, planner: ReferencePlannerConfig | None = None, keep_states: bool = False,
                  executor: str | Executor | None = None):
         if int(workers) < 1 or int(chunk_size) < 1:
