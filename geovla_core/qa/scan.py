@@ -9,11 +9,13 @@ phase runs in chunks on any executor (:mod:`geovla_core.executors`) with the sam
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import io
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -133,6 +135,20 @@ def load_qa_scene(ds: Any, i: int) -> tuple[QAScene, tuple[str, Any]]:
     return qa_scene_from_scene(scene, recorded if jpeg else loader, road_map=_road_map(scene)), source
 
 
+@contextlib.contextmanager
+def gc_paused() -> Iterator[None]:
+    """No cyclic garbage collection inside the block: a scene's JSON record makes thousands of short-lived
+    lists, and each collection they trigger walks the loaded maps' objects too (about a tenth of the
+    scan's CPU); what a chunk leaves for the collector is collected after it."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def scan_chunk(task: ScanTask) -> list[SceneFacts]:
     """:func:`scan_scene` over one chunk of a scene dataset (an executor task)."""
     from .build import select_generators
@@ -140,9 +156,10 @@ def scan_chunk(task: ScanTask) -> list[SceneFacts]:
     ds = _dataset(task.root, task.split)
     groups = select_generators(task.kind, task.generators)
     out = []
-    for i in task.indices:
-        qs, source = load_qa_scene(ds, i)
-        out.append(scan_scene(qs, i, groups, task.seed, source))
+    with gc_paused():
+        for i in task.indices:
+            qs, source = load_qa_scene(ds, i)
+            out.append(scan_scene(qs, i, groups, task.seed, source))
     return out
 
 
