@@ -40,6 +40,7 @@ REPO = Path(__file__).resolve().parent.parent
 RUN = ("import sys; from geovla_core.cli.main import main; sys.argv = ['geovla'] + sys.argv[1:]\n"
        "try:\n    rc = main()\nexcept SystemExit as e:\n    rc = e.code\n"
        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')]\n"
+       "import geovla_core; print('CODE', geovla_core.__file__, file=sys.stderr)\n"
        "print('TORCH', 'torch' in sys.modules, 'HWM', hwm[0].split()[1] if hwm else 0, file=sys.stderr); sys.exit(rc)")
 
 
@@ -101,7 +102,7 @@ def probe_check(path: str, seed: int) -> None:
     print(f"probe speed: {3 * len(recs) / dt:.0f} answers/s")
 
 
-def run_cli(argv: list[str], pythonpath: str | None = None) -> dict:
+def run_cli(argv: list[str], pythonpath: str | None = None, cwd: Path | None = None) -> dict:
     """One ``geovla`` command in a fresh interpreter: wall s, CPU s (user + sys of the process and the workers
     it waited for, from wait4), peak RSS MB of the main process (VmHWM), whether torch got imported."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -109,7 +110,10 @@ def run_cli(argv: list[str], pythonpath: str | None = None) -> dict:
         env["PYTHONPATH"] = pythonpath + os.pathsep + env.get("PYTHONPATH", "")
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         t = time.perf_counter()
-        proc = subprocess.Popen([sys.executable, "-c", RUN, *argv], env=env, stdout=out, stderr=err, text=True)
+        # run outside the repository: ``python -c`` puts the working directory first on sys.path, which
+        # would shadow a baseline given on PYTHONPATH with this tree's geovla_core
+        proc = subprocess.Popen([sys.executable, "-c", RUN, *argv], env=env, stdout=out, stderr=err, text=True,
+                                cwd=str(cwd or tempfile.gettempdir()))
         _, status, ru = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t
         proc.returncode = os.waitstatus_to_exitcode(status)
@@ -117,6 +121,10 @@ def run_cli(argv: list[str], pythonpath: str | None = None) -> dict:
         text = err.read()
     if proc.returncode != 0:
         raise SystemExit(f"geovla {' '.join(argv)} failed (exit {proc.returncode}):\n{text[-2000:]}")
+    code = text.rsplit("CODE ", 1)[-1].split("\n", 1)[0]
+    want = Path(pythonpath) if pythonpath else REPO
+    if not Path(code).resolve().is_relative_to(want.resolve()):
+        raise SystemExit(f"geovla_core came from {code}, expected it under {want}")
     hwm = text.rsplit("HWM", 1)[-1].split()
     return {"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "rss": int(hwm[0]) / 1024 if hwm else float("nan"),
             "torch": "TORCH True" in text}

@@ -103,4 +103,16 @@ def test_a_bad_record_on_a_worker_names_its_line(scene_dir, tmp_path):
     (bad / "scenes.jsonl").write_text("\n".join(lines) + "\n")
     with pytest.raises(DatasetError, match=r"scenes\.jsonl:31: field 'ego_pose'"):
         build_from_scene_dataset(bad, tmp_path / "qa", 20, workers=2)
-    assert not (tmp_path / "qa").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["scenes"]  # no dataset, no partial sibling
+
+
+def test_the_cli_runs_on_workers(scene_dir, tmp_path, capsys):
+    from geovla_core.cli.main import main
+
+    args = ["qa", "build", "--scenes", str(scene_dir), "--n", "25", "--kind", "dynamic", "--seed", "5"]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b"), "--workers", "2"]) == 0
+    assert "wrote 25 dynamic Geo-QA records" in capsys.readouterr().out
+    assert _tree(tmp_path / "a") == _tree(tmp_path / "b")
+    assert main([*args, "--out", str(tmp_path / "c"), "--workers", "0"]) == 1
+    assert "--workers must be >= 1" in capsys.readouterr().err
