@@ -15,7 +15,6 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-import shapely
 
 from geovla_core.maps import RoadMap
 from geovla_core.maps.geometry import arc_lengths, concat_polylines
@@ -23,7 +22,7 @@ from geovla_core.maps.geometry import arc_lengths, concat_polylines
 from .frames import wrap_angle
 
 __all__ = ["STEP_M", "TURN_DEG", "LanePath", "lane_turn", "random_chain_forward", "random_chain_backward",
-           "chain_path", "cached_chain_path", "lane_change_path", "maneuver_candidates"]
+           "chain_path", "cached_chain_path", "locate_on_line", "lane_change_path", "maneuver_candidates"]
 
 STEP_M = 1.0
 TURN_DEG = 35.0
@@ -167,6 +166,66 @@ def cached_chain_path(rmap: RoadMap, chain: list[str]) -> LanePath:
     return path
 
 
+def locate_on_line(line: np.ndarray, q: np.ndarray, tree=None) -> np.ndarray:
+    """``shapely.line_locate_point(LineString(line), points(q))`` with GEOS's own arithmetic
+    (LengthIndexOfPoint: the first segment of least ``pointToSegment`` distance, its start measure plus
+    the clamped projection), bit for bit, but only over the segments that can be nearest: those with an
+    end within (distance to the nearest vertex's segment + longest segment) of the point."""
+    q = np.asarray(q, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(q))
+    if len(q) == 0:
+        return out
+    A, B = line[:-1], line[1:]
+    ex, ey = B[:, 0] - A[:, 0], B[:, 1] - A[:, 1]
+    len2 = ex * ex + ey * ey
+    gx, gy = A[:, 0] - B[:, 0], A[:, 1] - B[:, 1]
+    seglen = np.sqrt(gx * gx + gy * gy)
+    start = np.concatenate([[0.0], np.cumsum(seglen)[:-1]])
+    S = len(A)
+    if tree is None:
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(line)
+    _, v = tree.query(q, k=1)
+    j0 = np.minimum(v, S - 1)
+    d_up = _segment_distance(q, A[j0], B[j0], ex[j0], ey[j0], len2[j0])
+    ball = tree.query_ball_point(q, d_up + seglen.max() + 1e-6)
+    cnt = np.array([len(b) for b in ball])
+    qi = np.repeat(np.arange(len(q)), cnt)
+    vj = np.concatenate([np.asarray(b, dtype=np.int64) for b in ball])
+    qi = np.concatenate([qi, qi]); seg = np.concatenate([vj - 1, vj])
+    keep = (seg >= 0) & (seg < S)
+    key = np.unique(qi[keep] * S + seg[keep])  # sorted by point, then segment index
+    qi, seg = key // S, key % S
+    d = _segment_distance(q[qi], A[seg], B[seg], ex[seg], ey[seg], len2[seg])
+    order = np.lexsort((seg, d, qi))
+    qo = qi[order]
+    first = order[np.r_[True, qo[1:] != qo[:-1]]]
+    p, i = q[qi[first]], seg[first]
+    # segmentNearestMeasure: the projection factor, clamped to the segment
+    same0 = (p[:, 0] == A[i, 0]) & (p[:, 1] == A[i, 1])
+    same1 = (p[:, 0] == B[i, 0]) & (p[:, 1] == B[i, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = ((p[:, 0] - A[i, 0]) * ex[i] + (p[:, 1] - A[i, 1]) * ey[i]) / len2[i]
+    r = np.where(same0, 0.0, np.where(same1, 1.0, r))
+    meas = np.where(r <= 0.0, start[i], np.where(r <= 1.0, start[i] + r * seglen[i], start[i] + seglen[i]))
+    out[qi[first]] = meas
+    return out
+
+
+def _segment_distance(p, A, B, ex, ey, len2):
+    """GEOS ``Distance::pointToSegment``, elementwise."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = ((p[:, 0] - A[:, 0]) * ex + (p[:, 1] - A[:, 1]) * ey) / len2
+        s = ((A[:, 1] - p[:, 1]) * ex - (A[:, 0] - p[:, 0]) * ey) / len2
+    dxa, dya = p[:, 0] - A[:, 0], p[:, 1] - A[:, 1]
+    dxb, dyb = p[:, 0] - B[:, 0], p[:, 1] - B[:, 1]
+    da, db = np.sqrt(dxa * dxa + dya * dya), np.sqrt(dxb * dxb + dyb * dyb)
+    perp = np.abs(s) * np.sqrt(len2)
+    same = (A[:, 0] == B[:, 0]) & (A[:, 1] == B[:, 1])
+    return np.where(same | (r <= 0.0), da, np.where(r >= 1.0, db, perp))
+
+
 def _smoothstep(u: np.ndarray) -> np.ndarray:
     u = np.clip(u, 0.0, 1.0)
     return u * u * u * (10 - 15 * u + 6 * u * u)  # quintic: zero velocity and acceleration at both ends
@@ -182,9 +241,11 @@ def lane_change_path(rmap: RoadMap, chain_a: list[str], chain_b: list[str], s_st
     ka0, ka1 = int(s_start / STEP_M), int((s_start + change_len) / STEP_M)
     if ka1 >= len(pa.points) - 1 or ka0 < 0:
         return None
-    line_b = shapely.LineString(pb.points)
+    from scipy.spatial import cKDTree
+
+    tree_b = cKDTree(pb.points)  # shared by both look-ups
     win = pa.points[ka0:ka1 + 1]
-    sb = shapely.line_locate_point(line_b, shapely.points(win))
+    sb = locate_on_line(pb.points, win, tree_b)
     if sb[-1] >= pb.length - 1.0 or np.any(np.diff(sb) <= 0):
         return None
     pb_win, _ = pb.at(sb)
@@ -204,7 +265,7 @@ def lane_change_path(rmap: RoadMap, chain_a: list[str], chain_b: list[str], s_st
     ka = np.clip(np.floor(s / STEP_M).astype(int), 0, len(pa.lane_index) - 1)
     li = pa.lane_index[ka].copy()
     on_b = np.flatnonzero(~on_a)  # located on chain_b only where its lanes are used
-    sb_all = shapely.line_locate_point(line_b, shapely.points(pts[on_b]))
+    sb_all = locate_on_line(pb.points, pts[on_b], tree_b)
     kb = np.clip(np.floor(sb_all / STEP_M).astype(int), 0, len(pb.lane_index) - 1)
     li[on_b] = len(chain_a) + pb.lane_index[kb]
     return _finish(rmap, pts, list(chain_a) + list(chain_b), li)
