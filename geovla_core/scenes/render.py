@@ -107,18 +107,20 @@ def _ray_boxes(cam: Camera, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.nd
     o = np.column_stack([c * relx + s * rely, -s * relx + c * rely, np.full(M, origin[2])])  # camera, box frame
     lo = np.column_stack([-L / 2, -W / 2, np.zeros(M)])
     hi = np.column_stack([L / 2, W / 2, H])
+    skip = (depth <= 0.05).all(axis=1) | (depth.min(axis=1) > cam.config.max_range)
+    in_front = (depth > 0.05).all(axis=1)
+    wh = np.array([w, h])
+    r0 = np.floor(np.clip(uv.min(axis=1), 0, wh)).astype(int)  # (M, 2) u0, v0 of the bounding rectangle
+    r1 = np.ceil(np.clip(uv.max(axis=1), 0, wh)).astype(int)
     rays_of, box_of = [], []
-    for m in range(M):
-        if (depth[m] <= 0.05).all() or depth[m].min() > cam.config.max_range:
-            continue
-        if (depth[m] > 0.05).all():
-            u0, v0 = np.floor(np.clip(uv[m].min(axis=0), 0, [w, h])).astype(int)
-            u1, v1 = np.ceil(np.clip(uv[m].max(axis=0), 0, [w, h])).astype(int)
+    for m in np.flatnonzero(~skip):
+        if in_front[m]:
+            (u0, v0), (u1, v1) = r0[m], r1[m]
             if u1 <= u0 or v1 <= v0:
                 continue
             idx = ((np.arange(v0, v1) * w)[:, None] + np.arange(u0, u1)[None, :]).ravel()
-        else:  # straddles the image plane: test every ray
-            idx = np.arange(P)
+        else:  # straddles the image plane: the rays whose heading points into the box's footprint
+            idx = _rays_toward(cam, corners[m, :4, :2], bool(np.all(np.abs(o[m, :2]) <= hi[m, :2] + 0.01)))
         rays_of.append(idx)
         box_of.append(np.full(len(idx), m))
     if not rays_of:
@@ -148,6 +150,21 @@ def _ray_boxes(cam: Camera, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.nd
     return t_best, k_best, face_best
 
 
+def _rays_toward(cam: Camera, footprint: np.ndarray, camera_inside: bool) -> np.ndarray:
+    """Indices of the rays whose horizontal heading lies within the angle the footprint rectangle
+    ``(4, 2)`` (ego frame) subtends from the camera, widened by 1e-6 rad: a ray outside it cannot meet
+    the box (its ground track misses the footprint), so the slab test needs only these (all of them
+    when the camera stands inside the footprint)."""
+    tab = _tables(cam)
+    if camera_inside:
+        return np.arange(len(tab.azimuth))
+    a = np.arctan2(footprint[:, 1] - cam.position[1], footprint[:, 0] - cam.position[0])
+    rel = (a - a[0] + np.pi) % (2 * np.pi) - np.pi  # the rectangle subtends less than pi from outside
+    lo, hi = rel.min() - 1e-6, rel.max() + 1e-6
+    d = (tab.azimuth - a[0] + np.pi) % (2 * np.pi) - np.pi
+    return np.flatnonzero(((d >= lo) & (d <= hi)) | tab.near_vertical)
+
+
 @dataclass(frozen=True)
 class _CameraTables:
     """What every render with one camera shares: the ground rays, the sky colours, and each class's
@@ -155,7 +172,9 @@ class _CameraTables:
 
     ground: np.ndarray  # indices of the rays that meet the ground
     sky: np.ndarray  # (P, 3) float
-    ground_rgb: np.ndarray  # (classes, G, 3) float: PALETTE colour fogged by the ray's depth
+    ground_rgb: np.ndarray  # (classes * G, 3) float: PALETTE colour fogged by the ray's depth, class-major
+    azimuth: np.ndarray  # (P,) horizontal heading of each ray (ego frame)
+    near_vertical: np.ndarray  # (P,) rays too steep for a heading (always tested)
 
 
 _TABLES: dict[CameraConfig, _CameraTables] = {}
@@ -171,8 +190,10 @@ def _tables(cam: Camera) -> _CameraTables:
         g = np.flatnonzero(grid.hits_ground)
         fog = (np.clip(grid.ground_t[g] / cam.config.max_range, 0.0, 1.0) ** 2 * 0.65)[:, None]
         palette = np.array([PALETTE.get(int(k), (0, 0, 0)) for k in range(10)], dtype=np.float64)
-        ground_rgb = palette[:, None, :] * (1 - fog)[None] + SKY_HORIZON * fog[None]
-        tab = _TABLES[cam.config] = _CameraTables(g, sky, ground_rgb)
+        ground_rgb = (palette[:, None, :] * (1 - fog)[None] + SKY_HORIZON * fog[None]).reshape(-1, 3)
+        azimuth = np.arctan2(grid.rays[:, 1], grid.rays[:, 0])
+        near_vertical = np.hypot(grid.rays[:, 0], grid.rays[:, 1]) < 1e-6 * np.abs(grid.rays[:, 2])
+        tab = _TABLES[cam.config] = _CameraTables(g, sky, ground_rgb, azimuth, near_vertical)
     return tab
 
 
@@ -220,7 +241,7 @@ def render_front(
         on_line, code = layers.lines.classify(xy, 0.5 * foot)
         lab_g[on_line] = code[on_line]
     labels[g] = lab_g
-    rgb[g] = tab.ground_rgb[lab_g, np.arange(len(g))]
+    rgb[g] = tab.ground_rgb[lab_g.astype(np.intp) * len(g) + np.arange(len(g))]
 
     if boxes is not None and len(boxes.headings):
         t_box, k, face = _ray_boxes(cam, boxes)

@@ -102,3 +102,44 @@ def test_simulate_many_equals_one_group_at_a_time(load):
         alone = simulate(g, 60, 0.1)
         for a in ("s", "v", "a"):
             np.testing.assert_array_equal(getattr(roll, a), getattr(alone, a))
+
+
+def _slab_reference(rays, origin, center, heading, size):
+    """The per-box slab test as first written (before the pairs were vectorised)."""
+    c, s = np.cos(heading), np.sin(heading)
+    rel = origin[:2] - center
+    o = np.array([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1], origin[2]])
+    d = np.column_stack([rays[:, 0] * c + rays[:, 1] * s, -rays[:, 0] * s + rays[:, 1] * c, rays[:, 2]])
+    lo = np.array([-size[0] / 2, -size[1] / 2, 0.0])
+    hi = np.array([size[0] / 2, size[1] / 2, size[2]])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lo - o) / d, (hi - o) / d
+    t1, t2 = np.where(np.isnan(t1), -np.inf, t1), np.where(np.isnan(t2), np.inf, t2)
+    tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
+    t_near, t_far = tmin.max(axis=1), tmax.min(axis=1)
+    hit = (t_near <= t_far) & (t_near > 1e-6)
+    return np.where(hit, t_near, np.inf), np.argmax(tmin, axis=1)
+
+
+def test_box_zbuffer_equals_every_ray_against_every_box():
+    """_ray_boxes (rays limited to each box's rectangle or heading wedge, all pairs at once) against the
+    plain loop over boxes with every ray, on random boxes around the ego (many straddle the image plane)."""
+    from geovla_core.scenes.render import Boxes, _ray_boxes
+
+    cam = Camera()
+    rays, origin = cam.ground_grid.rays, cam.position
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        m = int(rng.integers(1, 8))
+        boxes = Boxes.from_agents(rng.uniform([-8, -8], [25, 8], (m, 2)), rng.uniform(-np.pi, np.pi, m),
+                                  rng.uniform(0.5, 12, m), rng.uniform(0.5, 3, m), rng.choice(["car", "bus"], m))
+        t_best, k_best, f_best = np.full(len(rays), np.inf), np.full(len(rays), -1), np.zeros(len(rays), int)
+        for k in range(m):
+            t, f = _slab_reference(rays, origin, boxes.centers[k], boxes.headings[k], boxes.sizes[k])
+            closer = t < t_best
+            t_best[closer], k_best[closer], f_best[closer] = t[closer], k, f[closer]
+        seen = k_best >= 0
+        t, k, f = _ray_boxes(cam, boxes)
+        np.testing.assert_array_equal(t, t_best)
+        np.testing.assert_array_equal(k, k_best)
+        np.testing.assert_array_equal(f[seen], f_best[seen])
