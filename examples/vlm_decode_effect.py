@@ -16,9 +16,9 @@ adds the VLM decoding with a rank-16 decoder-LoRA on the LLM.
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
+
+from effect_setup import add_data_args, build_data
 
 VARIANTS = {"separate": ("separate decoder", {}), "vlm": ("VLM decodes", {"decode_with_backbone": True}),
             "vlm-lora": ("VLM decodes + decoder-LoRA r16", {"decode_with_backbone": True, "decoder_lora_rank": 16})}
@@ -26,14 +26,10 @@ VARIANTS = {"separate": ("separate decoder", {}), "vlm": ("VLM decodes", {"decod
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="runs/vlm_decode_effect")
-    ap.add_argument("--scenes", type=int, default=500)
-    ap.add_argument("--eval", type=int, default=150, help="scenes per held-out set")
-    ap.add_argument("--epochs", type=int, default=30, help="stage-2 epochs (the quickstart's 30)")
+    add_data_args(ap, "runs/vlm_decode_effect")
     ap.add_argument("--latency-calls", type=int, default=20)
     ap.add_argument("--variants", default="separate,vlm",
                     help=f"comma-separated, from {', '.join(VARIANTS)}; each is compared with 'separate'")
-    ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     names = ["separate"] + [v for v in args.variants.split(",") if v and v != "separate"]
     unknown = [v for v in names if v not in VARIANTS]
@@ -41,36 +37,35 @@ def main() -> None:
         ap.error(f"unknown variant(s) {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
     variants = [VARIANTS[v] for v in names]
 
-    import torch
+    from omegaconf import OmegaConf
 
     from geovla_core.plugins import get_registry
+    from geovla_core.quickstart.pipeline import load_backbone
     from geovla_core.quickstart.report import paired_difference
-    from geovla_core.quickstart.study import prepare_study
     from geovla_core.recipe.stage2 import finetune
     from geovla_core.seeding import derive_seed, isolated_rng
 
-    torch.set_num_threads(1)
     t0 = time.perf_counter()
-    study = prepare_study(args.out, scenes=args.scenes, eval_scenes=args.eval, epochs=args.epochs, seed=args.seed)
-    out, train, sets, evaluators = study.out, study.train, study.sets, study.evaluators
-    (out / "results.json").unlink(missing_ok=True)
+    data = build_data(args)
+    out, train, sets, evaluators = data.out, data.train, data.sets, data.evaluators
+    planner_configs = OmegaConf.to_container(data.cfg.planners, resolve=True)
+    # the quickstart's stage 2 without the feature cache, for both arms (see the module docstring)
+    fine = {**OmegaConf.to_container(data.cfg.finetune, resolve=True), "progress": False, "cache": {"enabled": False}}
     rows: dict = {}
     planners: dict = {}
     stage2: dict = {}
     seed = derive_seed(args.seed, "stage2", "dynvla")
     for label, extra in variants:
         with isolated_rng(seed):
-            planner = get_registry("planner").get("dynvla")(study.planner_config("dynvla", **extra))
+            planner = get_registry("planner").get("dynvla")({**planner_configs["dynvla"], **extra,
+                                                            "backbone": load_backbone(data.cfg, data.backbone_dir)})
         t = time.perf_counter()
-        res = finetune(planner, train, study.stage2_config(seed, cache={"enabled": False}),
-                       out / "stage2" / label.replace(" ", "_"))
+        res = finetune(planner, train, {**fine, "seed": seed}, out / "stage2" / label.replace(" ", "_"))
         stage2[label] = {"trainable_parameters": res.trainable_parameters, "steps": res.steps,
                          "final_loss": res.history[-1]["loss"], "seconds": time.perf_counter() - t}
-        rows[label] = {}
-        for k, ev in evaluators.items():
-            with isolated_rng(derive_seed(seed, "eval")):
-                rows[label][k] = ev.evaluate_planner(f"DynVLA {label}", planner)[0]
-            print(f"{label:18s} {k:26s} PDMS {100 * rows[label][k].summary['score']:5.1f}", flush=True)
+        rows[label] = data.evaluate(f"DynVLA {label}", planner, seed)
+        for k, row in rows[label].items():
+            print(f"{label:18s} {k:26s} PDMS {100 * row.summary['score']:5.1f}", flush=True)
         planners[label] = planner
     x = sets["held-out maps"][0].input
     latency = {label: [] for label in planners}
@@ -101,9 +96,7 @@ def main() -> None:
             print(f"{k:26s} separate {100 * b.summary['score']:5.1f}  {label} {100 * a.summary['score']:5.1f}"
                   f"  diff {100 * d:+5.1f} [{100 * lo:+5.1f}, {100 * hi:+5.1f}]", flush=True)
     results["seconds"] = time.perf_counter() - t0
-    (out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
-    print(json.dumps({k: v for k, v in results.items() if k != "sets"} | {"sets": {
-        k: {f: x for f, x in v.items() if f != "scene_scores"} for k, v in results["sets"].items()}}, indent=2))
+    data.write_results(results)
 
 
 if __name__ == "__main__":
