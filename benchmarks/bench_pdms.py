@@ -7,12 +7,12 @@ Printed, all measured in this process (compare ratios; absolute rates move with 
 which is printed too):
 
 * the fixture match count: scenes whose seven metrics (NC, DAC, DDC, TTC, C, EP, PDMS) all equal
-  NAVSIM's own scorer's, through the same batch scorer that is timed;
+  NAVSIM's own scorer's, through the same batch scorer that is timed, in process and on worker processes;
 * scenes/s for the given-reference path (reference trajectories given, as a NAVSIM metric cache gives
   them) and the cold path (no reference: the built-in PDM-Closed runs first), each for the baseline (one
   scene at a time, in process), the batched scorer with 1 worker, and with 2 worker processes (first
   call of a fresh scorer, pool start included; second call on the same scorer, workers and their memo
-  warm), with the ratio to the baseline and to NAVSIM's recorded 0.05 s per scene on one core (20/s);
+  of each scene's reference metrics warm, so that row does less work per scene), with the ratio to the baseline and to NAVSIM's recorded 0.05 s per scene on one core (20/s);
 * scenes per CPU-second (this process and its worker processes together; load-independent, unlike wall
   time): on N idle cores a row with N workers runs at up to N times its CPU rate;
 * the scorer's peak RSS for 10,000 given-reference scenes, in a fresh process (``--rss-scenes``).
@@ -85,13 +85,14 @@ def load(n: int, cold: bool):
     return scenes, preds
 
 
-def fixture_matches() -> tuple[int, int]:
+def fixture_matches(workers: int = 1) -> tuple[int, int]:
     from geovla_core.scoring import PDMScorer, scene_from_dict
 
     recs = records()
     scenes = [scene_from_dict(r["scene"]) for r in recs]
     preds = {s.token: {"poses": s.agent_trajectory.tolist(), "interval_length": 0.5} for s in scenes}
-    result = PDMScorer().score(scenes, preds)
+    with PDMScorer(workers=workers, chunk_size=16 if workers > 1 else 128) as scorer:  # several chunks per worker
+        result = scorer.score(scenes, preds)
     ok = sum(all(s.valid and abs(getattr(s, k) - r["navsim"][v]) < 1e-12 for k, v in KEYS.items())
              for s, r in zip(result.scenes, recs))
     return ok, len(recs)
@@ -161,7 +162,9 @@ def main() -> None:
         return
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} CPUs)")
     ok, total = fixture_matches()
-    print(f"NAVSIM fixtures: {ok}/{total} scenes with all 7 metrics identical to NAVSIM v1.1's scorer")
+    ok_w, _ = fixture_matches(args.workers)
+    print(f"NAVSIM fixtures: {ok}/{total} scenes with all 7 metrics identical to NAVSIM v1.1's scorer "
+          f"(in process; {ok_w}/{total} through {args.workers} worker processes)")
     navsim = 1.0 / NAVSIM_S_PER_SCENE
     print(f"\n{'path / configuration':<62}{'scenes/s':>10}{'x baseline':>12}{'x NAVSIM':>10}{'scenes/CPU-s':>14}")
     print(f"{'NAVSIM v1.1 pdm_score (recorded 0.05 s/scene, 1 core)':<62}{navsim:10.1f}{'':>12}{1.0:10.1f}{navsim:14.1f}")
