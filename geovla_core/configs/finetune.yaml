@@ -11,4 +11,4 @@ finetune:                  # ReCogDrive's planner protocol
   batch_size: 32
   log_every: 10
   optim: {warmup_steps: 500}
-  cache: {enabled: true}   # Phi* is frozen: compute its hidden states once (fp16, memory-mapped)
+  cache: {enabled: true}   # Phi* is frozen: compute its hidden states once (int8, memory-mapped)

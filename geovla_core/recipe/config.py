@@ -144,8 +144,8 @@ class CacheSettings:
     enabled: bool = False
     dir: str | None = None  # default: <output_dir>/feature_cache
     reuse: bool = True  # reuse a complete cache built for the same backbone weights and data
-    dtype: str = "float16"  # storage of F: float16, or int8 (absmax, float16 scales; 1/2 the bytes)
-    int8_scales: str = "token"  # int8 only: one scale per token, or per channel over each encode batch
+    dtype: str = "int8"  # storage of F: int8 (absmax, float16 scales) or float16 (2x the bytes)
+    int8_scales: str = "channel"  # int8 only: one scale per channel over each encode batch, or per token (+2/d_h bytes)
 
 
 @dataclass

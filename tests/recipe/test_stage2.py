@@ -114,7 +114,7 @@ def test_a_cache_stored_otherwise_than_asked_is_rebuilt(planner, data, tmp_path)
     cfg = {**CFG, "max_steps": 1, "cache": {"enabled": True, "dir": str(tmp_path / "cache"), "dtype": "float16"}}
     assert finetune(planner, data, cfg, tmp_path / "a").cache_build_s is not None
     assert FeatureCache(tmp_path / "cache").storage == ("float16", None)
-    int8 = {**cfg, "cache": {**cfg["cache"], "dtype": "int8"}}
+    int8 = {**cfg, "cache": {**cfg["cache"], "dtype": "int8", "int8_scales": "token"}}
     assert finetune(planner, data, int8, tmp_path / "b").cache_build_s is not None
     assert FeatureCache(tmp_path / "cache").storage == ("int8", "token")
     assert finetune(planner, data, int8, tmp_path / "c").cache_build_s is None  # same storage: reused
