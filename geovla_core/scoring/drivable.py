@@ -199,12 +199,27 @@ _RECT_MARGIN = 1e-6
 
 
 def _inside_rectangles(x: np.ndarray, y: np.ndarray, rect: np.ndarray) -> np.ndarray:
-    """``(pairs, k)``: points ``(x, y)[i, j]`` not certainly outside the polygon of ``rect[i]``."""
-    dx, dy = x - rect[:, 0, None], y - rect[:, 1, None]
-    ax, ay = rect[:, 2, None], rect[:, 3, None]
-    u, v = dx * ax + dy * ay, dy * ax - dx * ay
-    return ((u >= rect[:, 4, None] - _RECT_MARGIN) & (u <= rect[:, 5, None] + _RECT_MARGIN)
-            & (v >= rect[:, 6, None] - _RECT_MARGIN) & (v <= rect[:, 7, None] + _RECT_MARGIN))
+    """``(pairs, k)``: points ``(x, y)[i, j]`` not certainly outside the polygon of ``rect[i]``. Evaluated in
+    blocks of rows whose temporaries stay in cache (whole-array temporaries of a chunk are tens of MB)."""
+    out = np.empty(x.shape, dtype=bool)
+    step = max(1, _BLOCK // max(x.shape[1], 1))
+    for i in range(0, len(x), step):
+        r = rect[i:i + step]
+        dx, dy = x[i:i + step] - r[:, 0, None], y[i:i + step] - r[:, 1, None]
+        ax, ay = r[:, 2, None], r[:, 3, None]
+        u = dx * ax
+        u += dy * ay  # the same operations as _along_across
+        v = dy * ax
+        v -= dx * ay
+        o = out[i:i + step]
+        np.greater_equal(u, r[:, 4, None] - _RECT_MARGIN, out=o)
+        o &= u <= r[:, 5, None] + _RECT_MARGIN
+        o &= v >= r[:, 6, None] - _RECT_MARGIN
+        o &= v <= r[:, 7, None] + _RECT_MARGIN
+    return out
+
+
+_BLOCK = 1 << 15  # elements per block of :func:`_inside_rectangles`
 
 
 def _flags(n: int, idx: np.ndarray) -> np.ndarray:
