@@ -284,7 +284,8 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
     if len(gg):  # the exact test only where the point is inside the polygon's vertex rectangle
         near &= _inside_rectangles(x, y, np.concatenate([m.rectangles for m in maps])[gg])
     pair, kk = np.nonzero(near)
-    point_idx = (pp[pair] // n_win) * k + (pp[pair] % n_win) * w + kk  # = box * 6 + which point of the box
+    first_point = (pp // n_win) * k + (pp % n_win) * w  # of each pair's window, in box * 6 + which point
+    point_idx = first_point[pair] + kk  # = box * 6 + which point of the box
     poly_idx = gg[pair]
     if len(point_idx):
         hit = shapely.contains_xy(geoms[poly_idx], x[pair, kk], y[pair, kk])
