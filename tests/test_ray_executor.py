@@ -84,3 +84,13 @@ def test_geo_qa_build_on_ray_is_byte_identical_to_local(ray_instance, tmp_path):
                                  executor="ray", workers=2)
         local, on_ray = _tree_bytes(tmp_path / f"local-{kind}"), _tree_bytes(tmp_path / f"ray-{kind}")
         assert len(local) > 5 and local == on_ray
+    # a bad record on a Ray worker is the one-line error it is locally, not Ray's wrapped traceback
+    from geovla_core.errors import DatasetError
+
+    lines = (tmp_path / "scenes" / "scenes.jsonl").read_text().splitlines()
+    rec = json.loads(lines[3])
+    rec["ego_pose"] = "here"
+    (tmp_path / "scenes" / "scenes.jsonl").write_text("\n".join([*lines[:3], json.dumps(rec), *lines[4:]]) + "\n")
+    with pytest.raises(DatasetError) as err:
+        build_from_scene_dataset(tmp_path / "scenes", tmp_path / "bad", 10, executor="ray", workers=2)
+    assert "scenes.jsonl:4: field 'ego_pose'" in str(err.value) and "Traceback" not in str(err.value)

@@ -120,7 +120,7 @@ def build_dataset(
     groups = select_generators(kind, generators)
     if not scenes:
         raise DatasetError("no scenes to build Geo-QA from")
-    facts = [scan_scene(s, i, groups, seed, _image_source(s)) for i, s in enumerate(scenes)]
+    facts = [scan_scene(s, i, groups, seed, _image_source(s), keep_facts=False) for i, s in enumerate(scenes)]
     samples = _draw(facts, groups, n, seed, progress, resolve=lambda i, gen: scenes[i])
     return _finish(out, overwrite, samples, groups, kind, progress, None,
                    {"kind": kind, "seed": seed, "n": n, "scenes": len(scenes)})
@@ -191,11 +191,9 @@ def _unwrap(results: Iterable[Any]) -> Iterator[Any]:
     """Results of an executor; an error raised on a worker comes back as the error it was (Ray wraps it)."""
     try:
         yield from results
-    except GeovlaError:
-        raise
     except Exception as exc:  # noqa: BLE001 - only to unwrap a remote GeovlaError
-        cause = getattr(exc, "cause", None)
-        if isinstance(cause, GeovlaError):
+        cause = getattr(exc, "cause", None)  # Ray's RayTaskError (itself also a subclass of the cause's type)
+        if isinstance(cause, GeovlaError) and cause is not exc:
             raise cause from None
         raise
 

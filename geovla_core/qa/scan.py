@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import io
+import os
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,13 +56,14 @@ class SceneFacts:
 
 
 def scan_scene(scene: QAScene, index: int, groups: Mapping[str, Sequence[tuple[str, Any]]], seed: int,
-               image: tuple[str, Any] | None = None) -> SceneFacts:
+               image: tuple[str, Any] | None = None, *, keep_facts: bool = True) -> SceneFacts:
+    """``scene``'s eligibility per category and (with ``keep_facts``) its generators' pickled facts."""
     eligible = []
     for gens in groups.values():
         rng = np.random.default_rng([seed & 0xFFFFFFFF, index])
         eligible.append(any(g.generate(scene, rng) is not None for _, g in gens))
     facts: dict[str, bytes] = {}
-    for gens in groups.values():
+    for gens in groups.values() if keep_facts else ():
         for _, g in gens:
             if fact_based(g) and g.facts_key not in facts:
                 value = scene.memo(g.facts_key, lambda g=g: g.facts(scene))
@@ -104,15 +106,22 @@ def plan_chunks(map_names: Sequence[str], workers: int, step: int) -> list[tuple
     return [per_run[w][j] if j < len(per_run[w]) else () for j in range(depth) for w in range(workers)]
 
 
-_DATASETS: dict[tuple[str, str | None], Any] = {}
+_DATASETS: dict[tuple, Any] = {}
 _MAPS: dict[tuple[str, str], Any] = {}
 
 
 def _dataset(root: str, split: str | None):
-    key = (root, split)
-    if key not in _DATASETS:
-        from ..scenes.dataset import SceneDataset
+    """The scene dataset at ``root``, opened once per process (workers serve many tasks) and opened again
+    when it was rebuilt since (a new file, or the same file changed)."""
+    from ..scenes.dataset import MANIFEST, RECORDS, SceneDataset
 
+    try:
+        st = [(x.st_ino, x.st_mtime_ns, x.st_size) for x in (os.stat(Path(root) / f) for f in (RECORDS, MANIFEST))]
+    except OSError:
+        st = None  # SceneDataset names what is missing
+    key = (root, split, str(st))
+    if key not in _DATASETS:
+        _DATASETS.clear()
         _DATASETS[key] = SceneDataset(root, split=split, load_images=False)
     return _DATASETS[key]
 

@@ -106,6 +106,19 @@ def test_a_bad_record_on_a_worker_names_its_line(scene_dir, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["scenes"]  # no dataset, no partial sibling
 
 
+def test_a_dataset_rebuilt_at_the_same_path_is_read_again(scene_dir, tmp_path):
+    ds = tmp_path / "scenes"
+    shutil.copytree(scene_dir, ds)
+    build_from_scene_dataset(ds, tmp_path / "a", 20)  # opens (and keeps) the dataset in this process
+    lines = (ds / "scenes.jsonl").read_text().splitlines()
+    rec = json.loads(lines[5])
+    rec["ego_pose"] = "here"
+    (ds / "scenes.jsonl").write_text("\n".join([*lines[:5], json.dumps(rec), *lines[6:]]) + "\n")
+    for workers in (1, 2):
+        with pytest.raises(DatasetError, match=r"scenes\.jsonl:6: field 'ego_pose'"):
+            build_from_scene_dataset(ds, tmp_path / "b", 20, workers=workers)
+
+
 def test_the_cli_runs_on_workers(scene_dir, tmp_path, capsys):
     from geovla_core.cli.main import main
 
