@@ -26,7 +26,7 @@ from .categories import ID_PREFIX, builtin_categories
 from .records import IMAGE_DIR, RECORDS_FILE, QARecord, read_records, write_records
 from .sampling import Sample, draw_samples
 from .scan import (JPEG_QUALITY, SceneFacts, ScanTask, encode_chunk, encode_jpeg, fact_based, link_or_copy, plan_chunks,
-                   scan_chunk, scan_scene)
+                   scan_chunk, scan_scene, select_generators)
 from .scene import QAScene
 
 __all__ = ["BuildResult", "select_generators", "build_records", "iter_records", "build_dataset", "build_from_scene_dataset",
@@ -50,31 +50,6 @@ class BuildResult:
     @cached_property
     def records(self) -> list[QARecord]:
         return read_records(self.out, check_images=False)
-
-
-def select_generators(kind: str, names: Sequence[str] | None = None) -> dict[str, list[tuple[str, Any]]]:
-    """Registered generators grouped by category, in the built-in category order.
-
-    ``names`` picks registered generators by name (e.g. a plugin's LLM-written variant); by default
-    every registered generator of ``kind`` is used, several of one category sharing its quota.
-    """
-    from ..plugins import get_registry
-
-    reg = get_registry("qa_generator")
-    entries = [reg.entry(n) for n in names] if names else [e for e in reg if getattr(e.obj, "kind", "static") == kind]
-    groups: dict[str, list[tuple[str, Any]]] = {}
-    for e in entries:
-        gkind = getattr(e.obj, "kind", "static")
-        if gkind != kind:
-            raise DatasetError(f"generator {e.name!r} is {gkind}, but a {kind} dataset was asked for")
-        cat = getattr(e.obj, "category", None)
-        if not isinstance(cat, str) or not cat:
-            raise DatasetError(f"generator {e.name!r} has no category")
-        groups.setdefault(cat, []).append((e.name, e.obj))
-    if not groups:
-        raise DatasetError(f"no {kind} Geo-QA generators are registered")
-    order = {c: i for i, c in enumerate(builtin_categories(kind))}
-    return {c: groups[c] for c in sorted(groups, key=lambda c: (order.get(c, len(order)), c))}
 
 
 def build_records(samples: Sequence[Sample], kind: str) -> list[QARecord]:

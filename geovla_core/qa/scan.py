@@ -21,11 +21,12 @@ from typing import Any, Iterator, Mapping, Sequence
 import numpy as np
 
 from ..errors import DatasetError
+from .categories import builtin_categories
 from .generators.base import QAGenerator
 from .scene import QAScene, front_image
 
 __all__ = ["SceneFacts", "ScanTask", "fact_based", "scan_scene", "scan_chunk", "encode_chunk", "encode_jpeg",
-           "JPEG_QUALITY"]
+           "JPEG_QUALITY", "select_generators"]
 
 JPEG_QUALITY = 92
 
@@ -158,10 +159,33 @@ def gc_paused() -> Iterator[None]:
             gc.enable()
 
 
+def select_generators(kind: str, names: Sequence[str] | None = None) -> dict[str, list[tuple[str, Any]]]:
+    """Registered generators grouped by category, in the built-in category order.
+
+    ``names`` picks registered generators by name (e.g. a plugin's LLM-written variant); by default
+    every registered generator of ``kind`` is used, several of one category sharing its quota.
+    """
+    from ..plugins import get_registry
+
+    reg = get_registry("qa_generator")
+    entries = [reg.entry(n) for n in names] if names else [e for e in reg if getattr(e.obj, "kind", "static") == kind]
+    groups: dict[str, list[tuple[str, Any]]] = {}
+    for e in entries:
+        gkind = getattr(e.obj, "kind", "static")
+        if gkind != kind:
+            raise DatasetError(f"generator {e.name!r} is {gkind}, but a {kind} dataset was asked for")
+        cat = getattr(e.obj, "category", None)
+        if not isinstance(cat, str) or not cat:
+            raise DatasetError(f"generator {e.name!r} has no category")
+        groups.setdefault(cat, []).append((e.name, e.obj))
+    if not groups:
+        raise DatasetError(f"no {kind} Geo-QA generators are registered")
+    order = {c: i for i, c in enumerate(builtin_categories(kind))}
+    return {c: groups[c] for c in sorted(groups, key=lambda c: (order.get(c, len(order)), c))}
+
+
 def scan_chunk(task: ScanTask) -> list[SceneFacts]:
     """:func:`scan_scene` over one chunk of a scene dataset (an executor task)."""
-    from .build import select_generators
-
     ds = _dataset(task.root, task.split)
     groups = select_generators(task.kind, task.generators)
     out = []
