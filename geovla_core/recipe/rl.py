@@ -53,7 +53,8 @@ from .distributed import all_reduce_sum, init_distributed, shutdown
 from .lora import FrozenParameterError, fingerprint
 from .optim import build_optimizer, build_scheduler, clip_gradients
 from .runlog import RunLog
-from .stage2 import _Context, _progress, as_plan_sample
+from .plan_samples import PlanContext, as_plan_sample
+from .progress import progress_bar
 
 #: reward_fn(dataset indices (one per sampled plan), poses (N, n, 3)) -> rewards (N,), invalid plans scoring 0
 RewardFn = Callable[[Sequence[int], np.ndarray], np.ndarray]
@@ -197,7 +198,7 @@ def _reinforce(planner, dataset, reward_fn, cfg: RLConfig, output_dir, resume, c
     prompt = getattr(planner, "prompts", None)
     prompt_one = (lambda x: prompt([x])[0]) if callable(prompt) else \
         (lambda x: planner.prompt_builder(x.history, x.ego_state, x.command))
-    ctx = _Context(dataset, prompt_one, int(decoder.num_poses))
+    ctx = PlanContext(dataset, prompt_one, int(decoder.num_poses))
     n = len(ctx)
     if cfg.scenes_per_step % dist.world_size:
         raise ConfigError(f"RL: scenes_per_step {cfg.scenes_per_step} is not divisible by {dist.world_size} ranks")
@@ -219,7 +220,7 @@ def _reinforce(planner, dataset, reward_fn, cfg: RLConfig, output_dir, resume, c
     log = RunLog(out / "metrics.jsonl", dist.is_main, False, resume_step=start if resume else None)
     reward_time, reward_count = 0.0, 0
     rollout: dict[str, Any] | None = None
-    with _progress(cfg.progress and dist.is_main, cfg.steps, "rl") as bar:
+    with progress_bar(cfg.progress and dist.is_main, cfg.steps, "rl") as bar:
         bar.update(start)
         for step in range(start, cfg.steps):
             if rollout is None or step % cfg.inner_steps == 0:
@@ -285,7 +286,7 @@ def _reinforce(planner, dataset, reward_fn, cfg: RLConfig, output_dir, resume, c
     return result
 
 
-def _encode(planner: Any, dataset: Sequence[Any], ctx: _Context, idx: Sequence[int], device: torch.device):
+def _encode(planner: Any, dataset: Sequence[Any], ctx: PlanContext, idx: Sequence[int], device: torch.device):
     inputs = [as_plan_sample(dataset[i], i)[0] for i in idx]
     images = images_to_tensor(stack_inputs(inputs)["images"]).to(device)
     with torch.no_grad():

@@ -32,6 +32,7 @@ from .heads import ContrastiveHeads
 from .lora import apply_lora, assert_unchanged, check_trainable, fingerprint
 from .losses import in_batch_accuracy, info_nce, l2_normalize, pretrain_loss, retrieval_accuracy, similarity_logits
 from .optim import autocast, build_optimizer, build_scheduler, clip_gradients
+from .progress import progress_bar
 from .runlog import RunLog
 
 Callback = Callable[[int, dict[str, Any]], None]
@@ -284,7 +285,7 @@ class _Run:
             eval_before = self.evaluate()
             log.log({"step": 0, "kind": "eval", **eval_before})
         self.model.train()
-        bar = _progress(info.is_main and cfg.progress, self.total, start)
+        bar = progress_bar(info.is_main and cfg.progress, self.total, "stage 1", initial=start)
         accum = cfg.optim.grad_accum
         for step in range(start, self.total):
             t0, sums, samples, epoch = time.perf_counter(), {}, 0, 0
@@ -384,8 +385,3 @@ def _first_occurrence(gathered: list[int], n: int) -> list[int]:
             keep.append(pos)
     return keep[:n]
 
-
-def _progress(enabled: bool, total: int, start: int):
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, initial=start, disable=not enabled, desc="stage 1", dynamic_ncols=True)

@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..errors import ConfigError, DatasetError, ValidationError
+from ..errors import ConfigError, ValidationError
 from ..planner import check_planner, images_to_tensor
-from ..types import PlanningInput, Trajectory, stack_inputs
+from ..types import stack_inputs
 from .config import CacheSettings, OptimSettings, Stage2Config, load_stage2_config  # noqa: F401 (re-exported)
 from .distributed import pick_device
 from .feature_cache import FeatureCache, build_feature_cache, open_if_valid
@@ -39,6 +39,8 @@ from ..seeding import isolated_rng
 from .checkpoint import latest_checkpoint, restore_decoder_run, rng_state, save_checkpoint
 from .lora import FrozenParameterError, fingerprint
 from .optim import autocast, build_optimizer, build_scheduler, clip_gradients
+from .plan_samples import PlanContext, as_plan_sample  # noqa: F401 (as_plan_sample re-exported)
+from .progress import progress_bar
 from .runlog import RunLog
 
 Callback = Callable[[int, dict[str, Any]], None]
@@ -56,56 +58,7 @@ class Stage2Result:
     planner_dir: Path | None = None
 
 
-# ------------------------------------------------------------------------ data
-def as_plan_sample(item: Any, index: int) -> tuple[PlanningInput, Trajectory]:
-    """One planning sample as ``(PlanningInput, expert Trajectory)``, whatever its container."""
-    if isinstance(item, (tuple, list)) and len(item) == 2:
-        inp, expert = item
-    elif isinstance(item, dict):
-        inp, expert = item.get("input"), item.get("expert", item.get("target"))
-    else:
-        inp, expert = getattr(item, "input", None), getattr(item, "expert", None)
-    if not isinstance(inp, PlanningInput) or not isinstance(expert, Trajectory):
-        raise DatasetError(f"planning sample {index}: expected (PlanningInput, Trajectory) or an item with "
-                           f".input and .expert, got {type(item).__name__}")
-    return inp, expert
-
-
-class _Context:
-    """The small per-sample arrays (history, ego, command, expert) and the prompts, read once."""
-
-    def __init__(self, dataset: Sequence[Any], prompt: Callable[[PlanningInput], str], num_poses: int) -> None:
-        if len(dataset) == 0:
-            raise DatasetError("stage 2 got an empty planning dataset")
-        hist, ego, cmd, target, self.prompts = [], [], [], [], []
-        digest = hashlib.sha256()
-        for i in range(len(dataset)):
-            inp, expert = as_plan_sample(dataset[i], i)
-            if expert.num_poses != num_poses:
-                raise DatasetError(f"planning sample {i}: expert has {expert.num_poses} poses, "
-                                   f"the decoder predicts {num_poses}")
-            p = prompt(inp)
-            digest.update(p.encode())
-            digest.update(hashlib.blake2b(inp.image.tobytes(), digest_size=16).digest())
-            hist.append(inp.history)
-            ego.append(inp.ego_state.as_array())
-            cmd.append(int(inp.command))
-            target.append(expert.poses)
-            self.prompts.append(p)
-        shapes = {h.shape for h in hist}
-        if len(shapes) > 1:
-            raise DatasetError(f"planning samples have different history lengths: {sorted(shapes)}")
-        self.history = torch.from_numpy(np.stack(hist).astype(np.float32))
-        self.ego = torch.from_numpy(np.stack(ego))
-        self.command = torch.tensor(cmd, dtype=torch.long)
-        self.target = torch.from_numpy(np.stack(target).astype(np.float32))
-        self.data_key = digest.hexdigest()
-
-    def __len__(self) -> int:
-        return len(self.prompts)
-
-
-def _encode(planner: Any, dataset: Sequence[Any], ctx: _Context, indices: Sequence[int], device: torch.device):
+def _encode(planner: Any, dataset: Sequence[Any], ctx: PlanContext, indices: Sequence[int], device: torch.device):
     inputs = [as_plan_sample(dataset[i], i)[0] for i in indices]
     images = images_to_tensor(stack_inputs(inputs)["images"]).to(device)
     with torch.no_grad():
@@ -155,7 +108,7 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
     prompt = getattr(planner, "prompts", None)
     prompt_one = (lambda x: prompt([x])[0]) if callable(prompt) else \
         (lambda x: planner.prompt_builder(x.history, x.ego_state, x.command))
-    ctx = _Context(dataset, prompt_one, int(decoder.num_poses))
+    ctx = PlanContext(dataset, prompt_one, int(decoder.num_poses))
     n = len(ctx)
     fit = getattr(decoder, "fit_to_targets", None)  # optional: data-dependent preprocessing (e.g. a FAST tokenizer)
     if callable(fit):
@@ -176,7 +129,7 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
             t0 = time.perf_counter()
             step = cfg.encode_batch_size
             spans = [list(range(i, min(n, i + step))) for i in range(0, n, step)]
-            with _progress(cfg.progress, n, "stage 2 cache") as bar:
+            with progress_bar(cfg.progress, n, "stage 2 cache") as bar:
                 cache = build_feature_cache(cache_dir, ((s, _encode(planner, dataset, ctx, s, device)) for s in spans),
                                             n, int(backbone.hidden_size), key, on_batch=bar.update, **storage)
             cache_build_s = time.perf_counter() - t0
@@ -203,7 +156,7 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
             start, order = restore_decoder_run(ck, run_key, decoder, optimizer, scheduler, rng, run_name="stage-2")
     log = RunLog(out / "metrics.jsonl", True, False, resume_step=start if resume else None)
     train_time, seen = 0.0, 0
-    with _progress(cfg.progress, total, "stage 2") as bar:
+    with progress_bar(cfg.progress, total, "stage 2") as bar:
         bar.update(start)
         for step in range(start, total):
             if len(order) < min(cfg.batch_size, n):
@@ -260,9 +213,3 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
     (out / "stage2_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return result
 
-
-
-def _progress(enabled: bool, total: int, desc: str):
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, disable=not enabled, desc=desc, dynamic_ncols=True)
