@@ -39,7 +39,7 @@ from .ego_box import box_coords, ego_coords, polygons
 from .observation import Observation
 from .scene import ScoringScene, Track
 from .simulation import normalize_angle
-from .trajectory import HEADING, STATE_SIZE, X, Y, _interp_linear
+from .trajectory import HEADING, STATE_SIZE, X, Y
 
 PROGRESS, VELOCITY, LENGTH_REAR = range(3)  # leading-agent row (LeadingAgentIndex)
 _DYNAMIC_ORDER = ("vehicle", "pedestrian", "bicycle")
