@@ -16,11 +16,11 @@ from geovla_plugin_dynvla.processing_dynamics import (GRID_X, GRID_Y, bev_frame,
                                                       front_frame, past_front_frame)
 from geovla_plugin_dynvla.processing_dynvla import cot_sequence
 
-from geovla_core import images_to_tensor, stack_inputs
 from geovla_core.recipe.stage2 import finetune
 from geovla_core.scenes.camera import Camera, CameraConfig
 from geovla_core.scenes.frames import world_to_ego_poses
 from geovla_core.scenes.render import Boxes, render_front
+from geovla_core.testing import decoder_inputs
 
 SIZES = dict(d_model=32, num_layers=2, num_heads=2, ffn_dim=64, dynamics_transitions=2, dynamics_fit_steps=40)
 
@@ -41,14 +41,6 @@ def scenes(tmp_path_factory):
 def targets(scenes):
     return {k: torch.from_numpy(v) for k, v in
             dynamics_targets([scenes.scene(i, load_image=False) for i in range(len(scenes))]).items()}
-
-
-def _inputs(planner, ds, n):
-    inputs = [ds[i].input for i in range(n)]
-    b = stack_inputs(inputs)
-    with torch.no_grad():
-        feats = planner.backbone.encode(images_to_tensor(b["images"]), planner.prompts(inputs))
-    return feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]), torch.from_numpy(b["command"])
 
 
 def _moving(scenes):
@@ -165,7 +157,7 @@ def test_stage2_with_dynamics_tokens_then_planning_without_future_frames(scenes,
                                      "optim": {"lr": 3e-3}}, tmp_path)
     losses = [r["loss"] for r in res.history]
     assert dec.config.dynamics_fitted and np.mean(losses[-5:]) < 0.7 * np.mean(losses[:5]), losses
-    x = _inputs(planner, scenes, 4)
+    x = decoder_inputs(planner, [scenes[i].input for i in range(4)])
     tokens = dec.decode_tokens(*x)
     dyn = dec.last_dynamics - dec.dyn_base
     assert dyn.shape == (4, 16)
