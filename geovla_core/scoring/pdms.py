@@ -333,7 +333,7 @@ class PDMScorer:
         out: list[SceneScore] = []
         bar = _progress(len(jobs), self.progress)
         ex = self.executor
-        in_process = isinstance(ex, LocalExecutor) and (ex.workers == 1 or len(jobs) <= self.chunk_size)
+        in_process = isinstance(ex, LocalExecutor) and (ex.workers == 1 or _work(jobs) <= self.chunk_size)
         if in_process:
             for i in range(0, len(jobs), self.chunk_size):
                 chunk = jobs[i:i + self.chunk_size]
@@ -362,6 +362,16 @@ class PDMScorer:
     def score_scene(self, scene: ScoringScene, prediction: Any) -> SceneScore:
         """One scene (in process)."""
         return score_chunk([_Job(scene, prediction)], self.cache_dir, self.planner, memo=self._memo)[0]
+
+
+# a scene without a reference (PDM-Closed planned first) costs about ten given-reference scenes: a batch of
+# them worth more than one chunk of those is worth the workers' start
+_COLD_WEIGHT = 8
+
+
+def _work(jobs: Sequence[_Job]) -> int:
+    """The jobs' work in given-reference scenes (the unit of ``chunk_size`` for running in process)."""
+    return sum(_COLD_WEIGHT if j.scene.reference_trajectory is None else 1 for j in jobs)
 
 
 def _balanced_chunks(n: int, chunk_size: int, workers: int) -> list[tuple[int, int]]:

@@ -67,3 +67,19 @@ def test_balanced_chunks_cover_every_job_once():
                 lengths = [hi - lo for lo, hi in b]
                 assert max(lengths) - min(lengths) <= 1
                 assert len(b) % workers == 0 or len(b) == n  # equal shares unless jobs are too few
+
+
+def test_a_cold_batch_of_one_chunk_uses_the_workers_a_given_reference_one_does_not(scenes_preds):
+    scenes, preds = scenes_preds
+    cold = [dataclasses.replace(s, reference_trajectory=None) for s in scenes[:20]]
+    given = [s for s in scenes[:20] if s.reference_trajectory is not None]
+    sub = {s.token: preds[s.token] for s in cold}
+    alone = PDMScorer().score(cold, sub)
+    with PDMScorer(workers=2) as scorer:  # 20 cold scenes: under chunk_size=128, yet planned on both workers
+        pooled = scorer.score(cold, sub)
+        assert len(scorer.executor.worker_pids()) == 2
+    _same(alone, pooled)
+    assert given
+    with PDMScorer(workers=2) as scorer:  # the given-reference path of the same size stays in process
+        scorer.score(given, {s.token: preds[s.token] for s in given})
+        assert scorer.executor.worker_pids() == []
