@@ -23,8 +23,11 @@ from __future__ import annotations
 import gc
 import multiprocessing
 import os
+import signal
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from .errors import GeovlaError
@@ -81,6 +84,8 @@ class LocalExecutor(Executor):
     def _ensure_pools(self) -> list[ProcessPoolExecutor]:
         if self._pools and self._pid != os.getpid():  # inherited through a fork: not ours to use
             self._pools = []
+        if any(getattr(p, "_broken", False) for p in self._pools):  # a worker died in an earlier call
+            self.close()
         if not self._pools:
             self._pid = os.getpid()
             ctx = _mp_context()
@@ -110,7 +115,7 @@ class LocalExecutor(Executor):
             return (fn(t) for t in tasks)
         pools = self._ensure_pools()
         futures: list[Future] = [pools[i % len(pools)].submit(fn, t) for i, t in enumerate(tasks)]
-        return _in_order(futures)
+        return _in_order(futures, pools)
 
     def close(self) -> None:
         pools, self._pools = self._pools, []
@@ -125,13 +130,36 @@ class LocalExecutor(Executor):
             pass
 
 
-def _in_order(futures: list[Future]) -> Iterator[Any]:
+def _in_order(futures: list[Future], pools: Sequence[ProcessPoolExecutor]) -> Iterator[Any]:
     try:
-        for f in futures:
-            yield f.result()
+        for i, f in enumerate(futures):
+            try:
+                result = f.result()
+            except BrokenProcessPool:  # a worker killed from outside (SIGKILL, the out-of-memory killer)
+                raise ExecutorError(f"task {i + 1} of {len(futures)} did not finish: {_dead_workers(pools)}") from None
+            yield result
     finally:
         for f in futures:
             f.cancel()
+
+
+def _dead_workers(pools: Sequence[ProcessPoolExecutor], wait_s: float = 2.0) -> str:
+    """Which worker processes ended and how; the pool itself ends the others with SIGTERM."""
+    deadline = time.monotonic() + wait_s
+    deaths = []
+    for pool in pools:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.join(max(0.0, deadline - time.monotonic()))
+            code = proc.exitcode
+            if code is None or code == 0 or code == -signal.SIGTERM:
+                continue
+            if code < 0:
+                name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
+                how = f"was killed by {name}" + (" (out of memory, or killed from outside)" if -code == signal.SIGKILL else "")
+            else:
+                how = f"exited with status {code}"
+            deaths.append(f"local worker process {proc.pid} {how}")
+    return "; ".join(deaths) or "a local worker process ended abruptly (out of memory, or killed from outside)"
 
 
 class RayExecutor(Executor):

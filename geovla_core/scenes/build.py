@@ -7,7 +7,6 @@ drawn from ``SeedSequence([seed, crc32(map name), j, attempt])`` and results are
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -167,18 +166,14 @@ def iter_scenes(cfg: BuildConfig) -> tuple[int, Iterable[list[Scene]], dict[str,
             "requested": cfg.n}
 
     def run() -> Iterable[list[Scene]]:
-        if cfg.executor != "local":
-            from ..executors import get_executor
-
-            with get_executor(cfg.executor, cfg.workers) as ex:
-                yield from ex.map(_task, tasks)
-            return
-        if cfg.workers <= 1:
+        if cfg.executor == "local" and cfg.workers <= 1:
             for t in tasks:
                 yield _task(t)
             return
-        with mp.get_context("spawn" if mp.get_start_method(allow_none=True) == "spawn" else None).Pool(cfg.workers) as pool:
-            yield from pool.imap(_task, tasks)
+        from ..executors import get_executor
+
+        with get_executor(cfg.executor, cfg.workers) as ex:  # a killed worker: one ExecutorError, no hang
+            yield from ex.map(_task, tasks)
 
     return cfg.n, run(), info
 

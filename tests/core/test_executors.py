@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 
 import pytest
 
@@ -54,3 +55,17 @@ def test_a_failing_task_raises_in_the_caller():
 def test_unknown_executor_is_a_clear_error():
     with pytest.raises(ExecutorError, match="unknown executor 'spark'.*local, ray"):
         get_executor("spark")
+
+
+def _sigkill_on_one(x: int) -> int:
+    if x == 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+@pytest.mark.parametrize("affinity", [True, False])
+def test_a_killed_worker_is_one_executor_error_and_the_executor_starts_afresh(affinity):
+    with LocalExecutor(2, affinity=affinity) as ex:
+        with pytest.raises(ExecutorError, match=r"did not finish: local worker process \d+ was killed by SIGKILL"):
+            list(ex.map(_sigkill_on_one, range(4)))
+        assert list(ex.map(_pid_and_square, range(4)))[3][1] == 9  # new workers replace the broken pool
