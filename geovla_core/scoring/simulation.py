@@ -53,10 +53,9 @@ def _fit_velocity(xy_disp: np.ndarray, headings: np.ndarray, dt: float, jerk_pen
     col = np.zeros(y.shape)
     col[:, 0::2] = np.cos(headings)
     col[:, 1::2] = np.sin(headings)
-    a = np.repeat(col[..., None] * dt**2, m, axis=2)
+    below = np.repeat(np.tril(np.ones((m, m), dtype=bool)), 2, axis=0)  # step i moves with the first i+1 terms
+    a = np.where(below, (col * dt**2)[..., None], 0.0)
     a[..., 0] = col * dt
-    mask = np.repeat(np.triu(np.ones((m, m), dtype=bool), k=1), 2, axis=0)
-    a[:, mask] = 0.0
     # nuplan's "banded difference matrix": the second assignment OVERWRITES the first, so all but the
     # last +1 are lost and the "jerk" penalty mostly penalises accelerations. Reproduced on purpose.
     band = np.zeros((m - 2, m - 1))

@@ -33,11 +33,14 @@ def projected_rings(states: np.ndarray, coords: np.ndarray) -> tuple[np.ndarray,
     rings = closed_rings(coords)  # (B, T, 5, 2)
     speeds = np.hypot(states[..., 3], states[..., 4])
     dxy = np.stack([np.cos(states[..., 2]) * speeds, np.sin(states[..., 2]) * speeds], axis=-1)
-    shifted = np.repeat(rings[:, :, None], len(TTC_FUTURE_STEPS), axis=2)
-    centers = np.repeat(coords[:, :, None, CENTER], len(TTC_FUTURE_STEPS), axis=2)
-    for k, step in enumerate(TTC_FUTURE_STEPS):
-        shifted[:, :, k] = shifted[:, :, k] + dxy[:, :, None] * (float(step) * DT)
-        centers[:, :, k] = centers[:, :, k] + dxy * (float(step) * DT)
+    n = len(TTC_FUTURE_STEPS)
+    shifted = np.empty(rings.shape[:2] + (n,) + rings.shape[2:])
+    centers = np.empty(coords.shape[:2] + (n, 2))
+    center = coords[:, :, CENTER]
+    for k, step in enumerate(TTC_FUTURE_STEPS):  # written in place: no repeated copies, the same sums
+        shift = dxy * (float(step) * DT)
+        np.add(rings, shift[:, :, None], out=shifted[:, :, k])
+        np.add(center, shift, out=centers[:, :, k])
     return shifted, centers
 
 
