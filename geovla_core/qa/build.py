@@ -139,12 +139,14 @@ def build_from_scene_dataset(
     with get_executor(executor, workers, affinity=True) as ex:
         bar = progress(total=total, desc="scenes", unit="scene") if progress is not None else None
         facts: list[SceneFacts] = []
-        for chunk in _unwrap(ex.map(scan_chunk, tasks)):
-            facts.extend(chunk)
+        try:
+            for chunk in _unwrap(ex.map(scan_chunk, tasks)):
+                facts.extend(chunk)
+                if bar is not None:
+                    bar.update(len(chunk))
+        finally:  # closed on an error too, so the one-line error starts on its own line
             if bar is not None:
-                bar.update(len(chunk))
-        if bar is not None:
-            bar.close()
+                bar.close()
         facts.sort(key=lambda f: f.index)
         last: dict[int, QAScene] = {}
 
@@ -198,6 +200,14 @@ def _write_images(image_dir: Path, sources: dict[str, tuple[str, Any]], progress
     a few threads here: PNG decoding and JPEG encoding release the GIL)."""
     image_dir.mkdir(parents=True, exist_ok=True)
     bar = progress(total=len(sources), desc="images", unit="image") if progress is not None else None
+    try:
+        _link_and_encode(image_dir, sources, bar, pool)
+    finally:  # closed on an error too, so the one-line error starts on its own line
+        if bar is not None:
+            bar.close()
+
+
+def _link_and_encode(image_dir: Path, sources: dict[str, tuple[str, Any]], bar, pool) -> None:
     encode: list[tuple[str, Any]] = []
     for token, (how, src) in sources.items():
         if how == "link":
@@ -222,5 +232,3 @@ def _write_images(image_dir: Path, sources: dict[str, tuple[str, Any]], progress
         for chunk, datas in zip(chunks, _unwrap(pool.map(encode_chunk, chunks))):
             for (token, _), data in zip(chunk, datas):
                 done(token, data)
-    if bar is not None:
-        bar.close()

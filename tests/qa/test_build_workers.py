@@ -106,6 +106,32 @@ def test_a_bad_record_on_a_worker_names_its_line(scene_dir, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["scenes"]  # no dataset, no partial sibling
 
 
+def test_the_progress_bar_is_closed_when_a_worker_fails(scene_dir, tmp_path):
+    bad = tmp_path / "scenes"
+    shutil.copytree(scene_dir, bad)
+    lines = (bad / "scenes.jsonl").read_text().splitlines()
+    rec = json.loads(lines[30])
+    rec["ego_pose"] = "here"
+    lines[30] = json.dumps(rec)
+    (bad / "scenes.jsonl").write_text("\n".join(lines) + "\n")
+    bars = []
+
+    class Bar:
+        def __init__(self, **kw):
+            self.closed = False
+            bars.append(self)
+
+        def update(self, k):
+            pass
+
+        def close(self):
+            self.closed = True
+
+    with pytest.raises(DatasetError):
+        build_from_scene_dataset(bad, tmp_path / "qa", 20, workers=2, progress=Bar)
+    assert bars and all(b.closed for b in bars)  # the CLI's error line then starts on its own line
+
+
 def test_a_dataset_rebuilt_at_the_same_path_is_read_again(scene_dir, tmp_path):
     ds = tmp_path / "scenes"
     shutil.copytree(scene_dir, ds)
