@@ -273,11 +273,13 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
     count = n_poly[prop_map]
     pp = np.repeat(np.arange(len(win)), count)
     gg = poly_off[prop_map][pp] + (np.arange(len(pp)) - (np.cumsum(count) - count)[pp])
-    lo, hi = win.min(axis=1), win.max(axis=1)
+    win_x, win_y = np.ascontiguousarray(win[..., 0]), np.ascontiguousarray(win[..., 1])  # rows gathered below
+    lo = np.stack([win_x.min(axis=1), win_y.min(axis=1)], axis=1)
+    hi = np.stack([win_x.max(axis=1), win_y.max(axis=1)], axis=1)
     b = bounds[gg]
     meet = (b[:, 0] <= hi[pp, 0]) & (b[:, 2] >= lo[pp, 0]) & (b[:, 1] <= hi[pp, 1]) & (b[:, 3] >= lo[pp, 1])
     pp, gg, b = pp[meet], gg[meet], b[meet]
-    x, y = win[pp, :, 0], win[pp, :, 1]  # (pairs, w)
+    x, y = win_x[pp], win_y[pp]  # (pairs, w)
     near = (x >= b[:, 0, None]) & (x <= b[:, 2, None]) & (y >= b[:, 1, None]) & (y <= b[:, 3, None])
     near &= wanted.T[gg][:, np.arange(w) % _POINTS_PER_BOX]
     near &= real[pp % n_win]
