@@ -153,16 +153,18 @@ class _Tracker:
             return out
 
         a12_prev = seq(w)
-        b2_prev = seq(np.full_like(w, dt))
-        b1_prev = seq(w * b2_prev)
+        b2_prev = seq(np.full((1, w.shape[1]), dt))  # the same for every row
+        wb2 = w * b2_prev
+        b1_prev = seq(wb2)
         g1_prev = seq(c)
+        # a full running sum's last term is the running sum before it plus the last summand (sequential sums)
         a01 = np.cumsum(vd, axis=-1)[:, -1]
-        a12 = np.cumsum(w, axis=-1)[:, -1]
+        a12 = a12_prev[:, -1] + w[:, -1]
         a02 = np.cumsum(vd * a12_prev, axis=-1)[:, -1]
         b0 = np.cumsum(vd * b1_prev, axis=-1)[:, -1]
-        b1 = np.cumsum(w * b2_prev, axis=-1)[:, -1]
+        b1 = b1_prev[:, -1] + wb2[:, -1]
         g0 = np.cumsum(vd * g1_prev, axis=-1)[:, -1]
-        g1 = np.cumsum(c, axis=-1)[:, -1]
+        g1 = g1_prev[:, -1] + c[:, -1]
         q0, q1, _ = C.Q_LATERAL  # q2 = 0 drops the steering-angle error term exactly
         e0 = e_lat + a01 * e_head + a02 * steer + g0
         e1 = e_head + a12 * steer + g1
