@@ -93,14 +93,19 @@ def test_a_plugin_generator_that_reads_the_scene_itself(scene_dir, tmp_path):
     assert json.loads((tmp_path / "b" / "build_info.json").read_text())["counts"] == {"lane": 15, "heading": 15}
 
 
+def _break_ego_pose(scenes_dir: Path, index: int) -> None:
+    """Makes record ``index`` (0-based) of a scene dataset's scenes.jsonl have an unreadable ego pose."""
+    lines = (scenes_dir / "scenes.jsonl").read_text().splitlines()
+    rec = json.loads(lines[index])
+    rec["ego_pose"] = "here"
+    lines[index] = json.dumps(rec)
+    (scenes_dir / "scenes.jsonl").write_text("\n".join(lines) + "\n")
+
+
 def test_a_bad_record_on_a_worker_names_its_line(scene_dir, tmp_path):
     bad = tmp_path / "scenes"
     shutil.copytree(scene_dir, bad)
-    lines = (bad / "scenes.jsonl").read_text().splitlines()
-    rec = json.loads(lines[30])
-    rec["ego_pose"] = "here"
-    lines[30] = json.dumps(rec)
-    (bad / "scenes.jsonl").write_text("\n".join(lines) + "\n")
+    _break_ego_pose(bad, 30)
     with pytest.raises(DatasetError, match=r"scenes\.jsonl:31: field 'ego_pose'"):
         build_from_scene_dataset(bad, tmp_path / "qa", 20, workers=2)
     assert [p.name for p in tmp_path.iterdir()] == ["scenes"]  # no dataset, no partial sibling
@@ -109,11 +114,7 @@ def test_a_bad_record_on_a_worker_names_its_line(scene_dir, tmp_path):
 def test_the_progress_bar_is_closed_when_a_worker_fails(scene_dir, tmp_path):
     bad = tmp_path / "scenes"
     shutil.copytree(scene_dir, bad)
-    lines = (bad / "scenes.jsonl").read_text().splitlines()
-    rec = json.loads(lines[30])
-    rec["ego_pose"] = "here"
-    lines[30] = json.dumps(rec)
-    (bad / "scenes.jsonl").write_text("\n".join(lines) + "\n")
+    _break_ego_pose(bad, 30)
     bars = []
 
     class Bar:
@@ -136,10 +137,7 @@ def test_a_dataset_rebuilt_at_the_same_path_is_read_again(scene_dir, tmp_path):
     ds = tmp_path / "scenes"
     shutil.copytree(scene_dir, ds)
     build_from_scene_dataset(ds, tmp_path / "a", 20)  # opens (and keeps) the dataset in this process
-    lines = (ds / "scenes.jsonl").read_text().splitlines()
-    rec = json.loads(lines[5])
-    rec["ego_pose"] = "here"
-    (ds / "scenes.jsonl").write_text("\n".join([*lines[:5], json.dumps(rec), *lines[6:]]) + "\n")
+    _break_ego_pose(ds, 5)
     for workers in (1, 2):
         with pytest.raises(DatasetError, match=r"scenes\.jsonl:6: field 'ego_pose'"):
             build_from_scene_dataset(ds, tmp_path / "b", 20, workers=workers)
