@@ -25,6 +25,24 @@ def navsim_scenes() -> list[dict]:
 
 
 @pytest.fixture(scope="session")
+def repeated_navsim(navsim_scenes):
+    """``make(n)``: n scoring scenes cycling through the NAVSIM fixtures under new tokens, and each
+    scene's human trajectory as its prediction."""
+    import dataclasses
+
+    from geovla_core.scoring import scene_from_dict
+
+    base = [scene_from_dict(r["scene"]) for r in navsim_scenes]
+
+    def make(n: int):
+        scenes = [dataclasses.replace(base[i % len(base)], token=f"{base[i % len(base)].token}#{i}") for i in range(n)]
+        preds = {s.token: {"poses": s.agent_trajectory.tolist(), "interval_length": 0.5} for s in scenes}
+        return scenes, preds
+
+    return make
+
+
+@pytest.fixture(scope="session")
 def navsim_comfort() -> list[dict]:
     return _read("comfort.jsonl.gz")
 

@@ -7,22 +7,19 @@ scores exactly as when it is scored alone.
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest
 
-from geovla_core.scoring import PDMScorer, scene_from_dict
+from geovla_core.scoring import PDMScorer
 from geovla_core.scoring import engine
 
 METRICS = ("nc", "dac", "ddc", "ttc", "comfort", "ep", "score")
 
 
 @pytest.fixture(scope="module")
-def seventy(navsim_scenes):
-    base = [scene_from_dict(r["scene"]) for r in navsim_scenes]
-    scenes = [dataclasses.replace(base[i % len(base)], token=f"{base[i % len(base)].token}#{i}") for i in range(70)]
-    preds = {s.token: {"poses": s.agent_trajectory.tolist(), "interval_length": 0.5} for s in scenes}
+def seventy(repeated_navsim):
+    scenes, preds = repeated_navsim(70)
     clean = {s.token: s for s in PDMScorer(chunk_size=1).score(scenes, preds).scenes}
     return scenes, preds, clean
 

@@ -12,16 +12,14 @@ import dataclasses
 import pytest
 
 from geovla_core.executors import LocalExecutor
-from geovla_core.scoring import PDMScorer, pdms, scene_from_dict
+from geovla_core.scoring import PDMScorer, pdms
 
 METRICS = ("nc", "dac", "ddc", "ttc", "comfort", "ep", "score")
 
 
 @pytest.fixture(scope="module")
-def scenes_preds(navsim_scenes):
-    base = [scene_from_dict(r["scene"]) for r in navsim_scenes]
-    scenes = [dataclasses.replace(base[i % len(base)], token=f"{base[i % len(base)].token}#{i}") for i in range(25)]
-    preds = {s.token: {"poses": s.agent_trajectory.tolist(), "interval_length": 0.5} for s in scenes}
+def scenes_preds(repeated_navsim):
+    scenes, preds = repeated_navsim(25)
     return scenes, preds
 
 
