@@ -19,6 +19,16 @@ def _read(name: str) -> list[dict]:
         return [json.loads(line) for line in f if line.strip()]
 
 
+def write_fixture_scenes(folder: Path, n: int) -> tuple[Path, list[dict]]:
+    """The first ``n`` NAVSIM fixture records as ``folder/scenes.jsonl`` (what ``geovla evaluate --scenes``
+    reads), and the records."""
+    with gzip.open(DATA / "scenes.jsonl.gz", "rt", encoding="utf-8") as f:
+        lines = [next(f) for _ in range(n)]
+    path = folder / "scenes.jsonl"
+    path.write_text("".join(lines), encoding="utf-8")
+    return path, [json.loads(line) for line in lines]
+
+
 @pytest.fixture(scope="session")
 def navsim_scenes() -> list[dict]:
     return _read("scenes.jsonl.gz")

@@ -3,7 +3,6 @@ through a predictions file, exactly like a missing prediction: never as a made-u
 
 from __future__ import annotations
 
-import gzip
 import json
 
 import numpy as np
@@ -14,16 +13,12 @@ from geovla_core.cli.main import main
 from geovla_core.scoring import as_trajectory, dump_predictions, load_predictions
 from geovla_core.scoring.errors import PredictionError
 
-from .conftest import DATA
+from .conftest import write_fixture_scenes
 
 
 @pytest.fixture()
 def scenes(tmp_path):
-    with gzip.open(DATA / "scenes.jsonl.gz", "rt", encoding="utf-8") as f:
-        lines = [next(f) for _ in range(3)]
-    path = tmp_path / "scenes.jsonl"
-    path.write_text("".join(lines), encoding="utf-8")
-    return path, [json.loads(line) for line in lines]
+    return write_fixture_scenes(tmp_path, 3)
 
 
 def test_plans_from_poses_marks_only_the_non_finite_sample():

@@ -3,7 +3,6 @@ tokens in a .json file are an error; poses must be numbers; ``--json`` is strict
 
 from __future__ import annotations
 
-import gzip
 import json
 
 import numpy as np
@@ -13,16 +12,12 @@ from geovla_core.cli.main import main
 from geovla_core.scoring import load_predictions
 from geovla_core.scoring.errors import PredictionError
 
-from .conftest import DATA
+from .conftest import write_fixture_scenes
 
 
 @pytest.fixture()
 def scenes(tmp_path):
-    with gzip.open(DATA / "scenes.jsonl.gz", "rt", encoding="utf-8") as f:
-        lines = [next(f) for _ in range(4)]
-    path = tmp_path / "scenes.jsonl"
-    path.write_text("".join(lines), encoding="utf-8")
-    return path, [json.loads(line) for line in lines]
+    return write_fixture_scenes(tmp_path, 4)
 
 
 def _write(tmp_path, recs, name="preds.json"):
