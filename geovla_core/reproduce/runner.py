@@ -367,7 +367,7 @@ def reproduce(cfg: Any, which: str = "all", log: Callable[[str], None] = print) 
     """Run (or resume) everything ``which`` needs, then write ``tables.md``, ``results.json`` and ``figures/``."""
     from tqdm.auto import tqdm
 
-    from .figures import draw_differences, draw_qualitative
+    from .figures import draw_differences
     from .report import build_table, markdown_table, probe_table
     from .store import write_json_atomic, write_text_atomic
 

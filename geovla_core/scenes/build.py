@@ -22,7 +22,7 @@ from .frames import world_to_ego_poses
 from .generated import GeneratorConfig, generate_scenes
 from .logged import EGO_TYPES, ego_anchor_times, logged_scenes
 from .render import Boxes, render_front
-from .scene import MapRef, Scene, bundled_maps_dir, load_map_cached
+from .scene import MapRef, Scene, load_map_cached
 
 __all__ = ["BuildConfig", "bundled_map_files", "build_dataset", "render_scene", "iter_scenes"]
 

@@ -32,7 +32,6 @@ def _resample(points: np.ndarray, n: int) -> np.ndarray:
 def map_polylines(rmap: Any, pose: np.ndarray, radius: float, max_polylines: int, points: int) -> tuple[np.ndarray, np.ndarray]:
     """``(max_polylines, points, 2 + POLYLINE_FEATURES)`` ego-frame polylines (xy divided by ``radius``, then
     the polyline's features on every point) and the ``(max_polylines,)`` validity mask; nearest first."""
-    import shapely
     from shapely.geometry import Point
 
     out = np.zeros((max_polylines, points, 2 + POLYLINE_FEATURES), np.float32)

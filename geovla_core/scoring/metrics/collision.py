@@ -95,7 +95,7 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, ego_rings: np
     tracks = obs.entry_track[ent]
     ignored: list[set[int]] = [set() for _ in range(b)]
     for i in range(len(inp)):
-        p, step, e, track = int(inp[i] // t), int(inp[i] % t), int(ent[i]), int(tracks[i])
+        p, step, track = int(inp[i] // t), int(inp[i] % t), int(tracks[i])
         if track in ignored[p]:
             continue
         kind = kinds[i]

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import shapely
 
 from ..constants import DT, TTC_FUTURE_STEPS, TTC_STOPPED_SPEED_THRESHOLD
 from ..drivable import MULTIPLE_LANES, NON_DRIVABLE_AREA
