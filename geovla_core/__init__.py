@@ -10,6 +10,7 @@ Public API (what plugins may import)::
     from geovla_core import saving     # a planner's local on-disk format (save_planner, read_planner, ...)
     from geovla_core import resolve_backbone                   # a config's 'backbone' entry to an object
     from geovla_core import LanguageModelBackbone, require_lm_decoding  # optional: the LLM decodes (VLM decoding)
+    from geovla_core import input_frames, encode_inputs, MultiFrameBackbone  # planners reading earlier frames
     from geovla_core.io import safe_load, stand_ins, NUMPY_GLOBALS  # allow-listed reading of foreign pickles
 
 Names that need torch (the planner contract, the planner base class, the on-disk format in
@@ -34,15 +35,18 @@ from .errors import (
 )
 from .hookspecs import hookimpl
 from .plugins import get_plugin_manager, get_registry, lazy_factory, register_plugin, unregister_plugin
-from .types import Command, EgoState, InvalidPlan, PlanningInput, Trajectory, plans_from_poses, stack_inputs
+from .types import (CURRENT_FRAME, Command, EgoState, InvalidPlan, PlanningInput, Trajectory, check_input_frames,
+                    plans_from_poses, stack_inputs)
 from .version import API_VERSION, __version__
 
 __all__ = [
-    "API_VERSION", "ActionDecoder", "Backbone", "BackboneOutput", "Command", "ConfigError", "DatasetError",
-    "DecoderConfig", "EgoState", "GeovlaError", "InvalidPlan", "LanguageModelBackbone", "LoraTargets", "MapError", "NavsimPromptBuilder", "Planner",
+    "API_VERSION", "ActionDecoder", "Backbone", "BackboneOutput", "CURRENT_FRAME", "Command", "ConfigError", "DatasetError",
+    "DecoderConfig", "EgoState", "GeovlaError", "InvalidPlan", "LanguageModelBackbone", "LoraTargets", "MapError", "MultiFrameBackbone",
+    "NavsimPromptBuilder", "Planner",
     "PlanningInput", "PluginError", "PretrainedPlanner", "PromptBuilder", "RegistrationError", "Trajectory",
     "TrajectoryError", "UnknownNameError", "VLAPlanner", "ValidationError", "__version__", "apply",
-    "check_planner", "get_plugin_manager", "get_registry", "hookimpl", "images_to_tensor", "lazy_factory",
+    "check_input_frames", "check_planner", "encode_batch", "encode_frames", "encode_inputs", "get_plugin_manager", "get_registry",
+    "hookimpl", "images_to_tensor", "input_frames", "lazy_factory",
     "load_decoder_state", "plans_from_poses", "read_planner", "register_plugin", "require_lm_decoding",
     "resolve_backbone", "save_planner", "saved_planner_backbone", "stack_inputs", "unregister_plugin",
 ]
@@ -50,7 +54,8 @@ __all__ = [
 
 _PLANNER_NAMES = {
     "ActionDecoder", "Backbone", "BackboneOutput", "LoraTargets", "NavsimPromptBuilder", "Planner",
-    "PromptBuilder", "VLAPlanner", "check_planner", "images_to_tensor",
+    "PromptBuilder", "VLAPlanner", "check_planner", "images_to_tensor", "MultiFrameBackbone", "encode_batch", "encode_frames",
+    "encode_inputs", "input_frames",
 }
 _SAVING_NAMES = {"load_decoder_state", "plans_from_poses", "read_planner", "save_planner", "saved_planner_backbone"}
 _PRETRAINED_NAMES = {"DecoderConfig", "PretrainedPlanner"}

@@ -24,7 +24,8 @@ import numpy as np
 import torch
 
 from .errors import ValidationError
-from .types import Command, EgoState, InvalidPlan, PlanningInput, Trajectory, plans_from_poses, stack_inputs
+from .types import (CURRENT_FRAME, Command, EgoState, InvalidPlan, PlanningInput, Trajectory, check_input_frames,
+                    plans_from_poses, stack_inputs)
 
 
 @dataclass
@@ -38,6 +39,9 @@ class BackboneOutput:
     # the prompt's LLM input sequence (B, K, d_h), from backbones offering LM decoding
     # (geovla_core.backbones.LanguageModelBackbone), else None; a decoder that decodes with the VLM reads it
     lm_inputs: torch.Tensor | None = None
+    # (B, K) int64: the input frame (index into the planner's input_frames) each token comes from, when a
+    # planner reads more than the current image (encode_frames); None: every token is of the one image
+    frame_ids: torch.Tensor | None = None
 
     def mean_pool(self) -> torch.Tensor:
         """Mean over valid tokens: ``(B, d_h)``."""
@@ -83,6 +87,20 @@ class Backbone(Protocol):
 
     def lora_targets(self) -> LoraTargets:
         """Names of the vision-encoder and LLM submodules LoRA may target."""
+        ...
+
+
+@runtime_checkable
+class MultiFrameBackbone(Protocol):
+    """Optional capability of a :class:`Backbone`: one sequence over several front images and the prompt.
+
+    :func:`encode_frames` uses it when a planner reads earlier frames (``input_frames``); without it each
+    frame is encoded with the prompt by :meth:`Backbone.encode` and the token sequences are concatenated.
+    """
+
+    def encode_frames(self, images: torch.Tensor, prompts: Sequence[str]) -> BackboneOutput:
+        """F over ``images`` ``(B, T, 3, H, W)`` (oldest first, the current one last) and the prompts, with
+        ``frame_ids`` set (the frame of each token)."""
         ...
 
 
@@ -156,6 +174,46 @@ def check_planner(planner: object) -> None:
         )
 
 
+def input_frames(planner: object) -> tuple[float, ...]:
+    """The frames ``planner`` reads (its ``input_frames``: seconds from t, the current image ``0.0`` last);
+    ``(0.0,)`` for a planner that declares none. The data pipelines render or load earlier frames only for a
+    planner whose frames include them."""
+    frames = getattr(planner, "input_frames", CURRENT_FRAME)
+    return check_input_frames(frames, type(planner).__name__)
+
+
+def encode_frames(backbone: Backbone, frames: torch.Tensor, prompts: Sequence[str]) -> BackboneOutput:
+    """F of ``frames`` ``(B, T, 3, H, W)`` (a planner's input frames in order, the current one last) and the
+    prompts, every image through the backbone's own vision encoder (no other encoder).
+
+    One frame: :meth:`Backbone.encode`. More: the backbone's :class:`MultiFrameBackbone` capability if it
+    offers one, else each frame encoded with the prompt and the token sequences concatenated (valid tokens of
+    each sample packed to the left), ``frame_ids`` the frame index of every token."""
+    if frames.ndim != 5:
+        raise ValidationError(f"encode_frames: expected frames (B, T, 3, H, W), got shape {tuple(frames.shape)}")
+    if frames.shape[1] == 1:
+        return backbone.encode(frames[:, 0], prompts)
+    multi = getattr(backbone, "encode_frames", None)
+    if callable(multi):
+        out = multi(frames, prompts)
+        if out.frame_ids is None or out.frame_ids.shape != out.attention_mask.shape:
+            raise ValidationError(f"backbone {type(backbone).__name__}.encode_frames returned no frame_ids of shape "
+                                  f"{tuple(out.attention_mask.shape)}")
+        return out
+    parts = [backbone.encode(frames[:, k], prompts) for k in range(frames.shape[1])]
+    masks = [p.attention_mask.bool() for p in parts]
+    hidden = torch.cat([p.hidden_states for p in parts], 1)
+    mask = torch.cat(masks, 1)
+    ids = torch.cat([torch.full_like(m, k, dtype=torch.long) for k, m in enumerate(masks)], 1)
+    # valid tokens first (stable: frames in order), so the batch is right-padded as a single encode's
+    order = torch.argsort((~mask).to(torch.int8), dim=1, stable=True)
+    width = int(mask.sum(1).max())
+    order = order[:, :width]
+    gather = lambda t: torch.gather(t, 1, order)  # noqa: E731
+    hidden = torch.gather(hidden, 1, order[..., None].expand(-1, -1, hidden.shape[-1]))
+    return BackboneOutput(hidden, gather(mask.long()), frame_ids=gather(ids))
+
+
 def images_to_tensor(images: np.ndarray | Sequence[np.ndarray]) -> torch.Tensor:
     """``(B, H, W, 3)`` uint8 RGB to ``(B, 3, H, W)`` float32 in [0, 1]."""
     arr = np.asarray(images)
@@ -194,8 +252,30 @@ class NavsimPromptBuilder:
         )
 
 
+def encode_inputs(backbone: Backbone, inputs: Sequence[PlanningInput], prompts: Sequence[str],
+                  frames: Sequence[float] = CURRENT_FRAME, device: torch.device | str = "cpu") -> BackboneOutput:
+    """F of planning inputs: :meth:`Backbone.encode` of the current images, or :func:`encode_frames` of the
+    images at ``frames`` (a planner's :func:`input_frames`) when it reads earlier ones."""
+    return encode_batch(backbone, stack_inputs(inputs, frames), prompts, device)
+
+
+def encode_batch(backbone: Backbone, batch: dict[str, np.ndarray], prompts: Sequence[str],
+                 device: torch.device | str = "cpu") -> BackboneOutput:
+    """F of a :func:`~geovla_core.types.stack_inputs` batch: its ``frames`` when it has them, else its images."""
+    if "frames" not in batch:
+        return backbone.encode(images_to_tensor(batch["images"]).to(device), prompts)
+    stacked = batch["frames"]  # (B, T, H, W, 3)
+    b, t = stacked.shape[:2]
+    images = images_to_tensor(stacked.reshape(b * t, *stacked.shape[2:])).to(device)
+    return encode_frames(backbone, images.reshape(b, t, *images.shape[1:]), prompts)
+
+
 class VLAPlanner(torch.nn.Module):
     """The reference composition of the three parts; any object with the same attributes works too."""
+
+    #: the front images the planner reads, seconds from t (the current one, 0.0, last); a planner reading
+    #: earlier frames too (DynVLA: (-1.0, 0.0)) overrides it, and only then do the pipelines supply them
+    input_frames: tuple[float, ...] = CURRENT_FRAME
 
     def __init__(self, backbone: Backbone, decoder: ActionDecoder, prompt_builder: PromptBuilder | None = None):
         super().__init__()
@@ -210,9 +290,9 @@ class VLAPlanner(torch.nn.Module):
     def plan_batch(self, inputs: Sequence[PlanningInput]) -> list[Trajectory | InvalidPlan]:
         """One plan per input; a sample whose decoder output is non-finite gets an :class:`InvalidPlan`
         (counted invalid by the scorers), the others are planned normally."""
-        batch = stack_inputs(inputs)
+        batch = stack_inputs(inputs, input_frames(self))
         device = next(self.decoder.parameters()).device
-        feats = self.backbone.encode(images_to_tensor(batch["images"]).to(device), self.prompts(inputs))
+        feats = encode_batch(self.backbone, batch, self.prompts(inputs), device)
         poses = self.decoder.predict(
             feats,
             torch.from_numpy(batch["history"]).to(device),

@@ -170,12 +170,42 @@ def plans_from_poses(poses: np.ndarray, interval_s: float,
             else InvalidPlan(reason, num_poses=int(p.shape[0]), interval_s=float(interval_s)) for p in arr]
 
 
+#: the frames a planner reads when it declares nothing: the current front image only
+CURRENT_FRAME: tuple[float, ...] = (0.0,)
+
+
+def _check_image(value: Any, what: str) -> np.ndarray:
+    img = np.asarray(value)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        raise ValidationError(f"{what} must be (H, W, 3) uint8 RGB, got {img.shape} {img.dtype}")
+    return img
+
+
+def check_input_frames(frames: Any, who: str = "planner") -> tuple[float, ...]:
+    """A planner's ``input_frames`` validated: increasing times in seconds relative to t, the last one 0.0
+    (the current image), the others negative (earlier front images, e.g. DynVLA's ``(-1.0, 0.0)``)."""
+    try:
+        out = tuple(float(t) for t in frames)
+    except (TypeError, ValueError):
+        raise ValidationError(f"{who}: input_frames must be a sequence of times in seconds, got {frames!r}") from None
+    if not out or out[-1] != 0.0 or any(not math.isfinite(t) for t in out) \
+            or any(b <= a for a, b in zip(out, out[1:])):
+        raise ValidationError(f"{who}: input_frames must be increasing finite times ending with 0.0 (the current "
+                              f"image), e.g. (-1.0, 0.0); got {frames!r}")
+    return out
+
+
 @dataclass(frozen=True)
 class PlanningInput:
     """What a planner sees at time t: front image I_t, ego history H_t, ego state s_t, command c_t.
 
     ``image`` is ``(H, W, 3)`` uint8 RGB. ``history`` is ``(m, 3)`` past poses in the current ego frame,
     oldest first (NAVSIM: 4 poses at 2 Hz, the last one being the current pose at the origin).
+
+    ``past_images`` (optional) are earlier front images of the same size, taken ``past_times_s`` seconds
+    from t (negative, one time per image; DynVLA reads ``-1.0``). Only a planner declaring them in its
+    ``input_frames`` reads them; the data pipelines supply them only to such a planner
+    (:meth:`frame_images`).
     """
 
     image: np.ndarray
@@ -183,12 +213,27 @@ class PlanningInput:
     ego_state: EgoState
     command: Command
     token: str | None = None
+    past_images: tuple[np.ndarray, ...] = ()
+    past_times_s: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        img = np.asarray(self.image)
-        if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-            raise ValidationError(f"PlanningInput.image must be (H, W, 3) uint8 RGB, got {img.shape} {img.dtype}")
+        img = _check_image(self.image, "PlanningInput.image")
         object.__setattr__(self, "image", img)
+        past = tuple(_check_image(p, f"PlanningInput.past_images[{i}]") for i, p in enumerate(self.past_images))
+        try:
+            times = tuple(float(t) for t in self.past_times_s)
+        except (TypeError, ValueError):
+            raise ValidationError(f"PlanningInput.past_times_s must be numbers, got {self.past_times_s!r}") from None
+        if len(times) != len(past):
+            raise ValidationError(f"PlanningInput.past_times_s has {len(times)} times for {len(past)} past_images")
+        for i, (t, p) in enumerate(zip(times, past)):
+            if not (math.isfinite(t) and t < 0) or times.count(t) > 1:
+                raise ValidationError(f"PlanningInput.past_times_s[{i}] must be a distinct negative time in seconds, "
+                                      f"got {t}")
+            if p.shape != img.shape:
+                raise ValidationError(f"PlanningInput.past_images[{i}] has shape {p.shape}, the image {img.shape}")
+        object.__setattr__(self, "past_images", past)
+        object.__setattr__(self, "past_times_s", times)
         try:
             hist = _as_poses(self.history, "PlanningInput.history")
         except TrajectoryError as exc:
@@ -198,15 +243,39 @@ class PlanningInput:
             raise ValidationError(f"PlanningInput.ego_state must be an EgoState, got {type(self.ego_state).__name__}")
         object.__setattr__(self, "command", Command.parse(self.command))
 
+    def frame_images(self, frames: Sequence[float] = CURRENT_FRAME) -> list[np.ndarray]:
+        """The images at ``frames`` (seconds from t; ``0.0`` is :attr:`image`), in that order; a frame this
+        input does not carry is a one-line :class:`ValidationError` naming the field."""
+        out = []
+        for t in frames:
+            t = float(t)
+            if t == 0.0:
+                out.append(self.image)
+                continue
+            hits = [p for s, p in zip(self.past_times_s, self.past_images) if abs(s - t) < 1e-6]
+            if not hits:
+                have = ", ".join(f"{s:+g} s" for s in self.past_times_s) or "none"
+                raise ValidationError(f"PlanningInput{'' if self.token is None else f' {self.token}'}: field "
+                                      f"'past_images' has no image at {t:+g} s (has: {have}); the planner reads "
+                                      f"frames {tuple(float(f) for f in frames)}")
+            out.append(hits[0])
+        return out
 
-def stack_inputs(inputs: Sequence[PlanningInput]) -> dict[str, np.ndarray]:
-    """Batch planning inputs into arrays: images (B,H,W,3) uint8, history (B,m,3), ego (B,4), command (B,)."""
+
+def stack_inputs(inputs: Sequence[PlanningInput], frames: Sequence[float] = CURRENT_FRAME) -> dict[str, np.ndarray]:
+    """Batch planning inputs into arrays: images (B,H,W,3) uint8, history (B,m,3), ego (B,4), command (B,).
+
+    With more ``frames`` than the current one (a planner's ``input_frames``), also ``frames``:
+    ``(B, T, H, W, 3)`` uint8, the images at those times in order (the current one last)."""
     if not inputs:
         raise ValidationError("cannot batch an empty list of planning inputs")
     shapes = {x.image.shape for x in inputs}
     if len(shapes) > 1:
         raise ValidationError(f"images in one batch must share a shape, got {sorted(shapes)}")
+    extra = {} if tuple(float(t) for t in frames) == CURRENT_FRAME else \
+        {"frames": np.stack([np.stack(x.frame_images(frames)) for x in inputs])}
     return {
+        **extra,
         "images": np.stack([x.image for x in inputs]),
         "history": np.stack([x.history for x in inputs]).astype(np.float32),
         "ego_state": np.stack([x.ego_state.as_array() for x in inputs]),

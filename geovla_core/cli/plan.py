@@ -5,7 +5,9 @@ Output: one NAVSIM-style object per input, ``{"token", "trajectory": {"poses": [
 ``--output`` ending in ``.jsonl`` is a predictions file that ``geovla evaluate --predictions`` reads
 (``docs/predictions-format.md``: one ``{"token", "poses", "interval_length"}`` a line, full precision).
 ``INPUT.json``: ``{"image": "front.png", "history": [[x, y, h] x 4], "ego_state": {"velocity": [vx, vy],
-"acceleration": [ax, ay]}, "command": "left" | "straight" | "right" | "unknown"}`` (image path relative to the file).
+"acceleration": [ax, ay]}, "command": "left" | "straight" | "right" | "unknown"}`` (image path relative to the file),
+and for a planner reading earlier front frames (DynVLA's ``past_frame``) ``"past_images": [{"image": "front_1s.png",
+"time_s": -1.0}]``; from ``--scene`` those frames are rendered from the scenes' past agents.
 """
 
 from __future__ import annotations
@@ -73,11 +75,22 @@ def read_input(path: str):
         image = np.asarray(Image.open(image_path).convert("RGB"))
     except (OSError, ValueError) as exc:
         raise ValidationError(f"{file}: field 'image': cannot read {image_path} ({exc})") from None
+    past = rec.get("past_images") or []
+    if not isinstance(past, list) or any(not isinstance(p, dict) or "image" not in p or "time_s" not in p
+                                         for p in past):
+        raise ValidationError(f"{file}: field 'past_images' must be a list of {{\"image\": path, \"time_s\": -1.0}}")
+    past_images = []
+    for k, p in enumerate(past):
+        try:
+            past_images.append(np.asarray(Image.open(file.parent / str(p["image"])).convert("RGB")))
+        except (OSError, ValueError) as exc:
+            raise ValidationError(f"{file}: field 'past_images[{k}].image': cannot read {p['image']} ({exc})") from None
     ego = rec["ego_state"] or {}
     try:
         state = EgoState(tuple(ego.get("velocity", (0, 0))), tuple(ego.get("acceleration", (0, 0))))
         return PlanningInput(image, np.asarray(rec["history"], dtype=np.float64), state, rec["command"],
-                             token=rec.get("token"))
+                             token=rec.get("token"), past_images=tuple(past_images),
+                             past_times_s=tuple(p["time_s"] for p in past))
     except ValidationError as exc:
         raise ValidationError(f"{file}: {exc}") from None
 
@@ -89,7 +102,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         from ..scenes.dataset import SceneDataset
 
-        scenes = SceneDataset(args.scene, split=args.split)
+        from ..recipe.plan_samples import planner_dataset
+
+        scenes = planner_dataset(SceneDataset(args.scene, split=args.split), planner)  # earlier frames if it reads them
         indices = range(len(scenes)) if args.all else (args.index or [0])
         inputs = []
         for i in indices:

@@ -43,7 +43,9 @@ def blank_images(inputs: Sequence[Any]) -> list[Any]:
     """
     import dataclasses
 
-    return [dataclasses.replace(x, image=np.full_like(x.image, BLANK_GRAY)) for x in inputs]
+    return [dataclasses.replace(x, image=np.full_like(x.image, BLANK_GRAY),
+                                past_images=tuple(np.full_like(p, BLANK_GRAY) for p in x.past_images))
+            for x in inputs]
 
 
 class Evaluator:
@@ -76,10 +78,13 @@ class Evaluator:
     def predict(self, planner: Any, blank: bool = False) -> dict[str, Trajectory]:
         """The planner's trajectories through its own inference interface, batched when it offers it
         (``blank``: every image replaced by a uniform gray one, see :func:`blank_images`)."""
+        from ..recipe.plan_samples import planner_dataset
+
+        dataset = planner_dataset(self.dataset, planner)  # with the earlier frames of a planner reading them
         preds: dict[str, Trajectory] = {}
         for start in range(0, len(self.indices), PLAN_BATCH):
             idx = self.indices[start:start + PLAN_BATCH]
-            samples = [self.dataset[i] for i in idx]
+            samples = [dataset[i] for i in idx]
             inputs = [s.input for s in samples]
             if blank:
                 inputs = blank_images(inputs)

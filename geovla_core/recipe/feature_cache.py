@@ -23,6 +23,9 @@ Files::
     features.f16 | features.i8   (total_tokens, d_h)
     scales.f16, blocks.npy       int8 only (see above)
     offsets.npy                  (N + 1,) int64: sample i is rows offsets[i]:offsets[i+1]
+    frame_ids.u8                 (total_tokens,) uint8, only for a planner reading several front frames
+                                 (``BackboneOutput.frame_ids``: the input frame of each token; both frames'
+                                 tokens of a sample are its rows, quantised together)
     meta.json                    format_version, sizes, dtype, int8_scales, and the key (backbone + data
                                  fingerprint) the cache was built for
 
@@ -48,13 +51,14 @@ from ..planner import BackboneOutput
 FEATURES = {"float16": "features.f16", "int8": "features.i8"}
 SCALES = "scales.f16"
 BLOCKS = "blocks.npy"
+FRAME_IDS = "frame_ids.u8"
 OFFSETS = "offsets.npy"
 META = "meta.json"
 FORMAT_VERSION = 2
 READABLE_VERSIONS = (1, 2)  # 1: float16 only, same files
 DTYPES = tuple(FEATURES)
 INT8_SCALES = ("token", "channel")
-OWNED = (*FEATURES.values(), SCALES, BLOCKS, OFFSETS, META)
+OWNED = (*FEATURES.values(), SCALES, BLOCKS, OFFSETS, META, FRAME_IDS)
 _FP16_MAX = 65504.0
 _FP16_TINY = 2.0 ** -24  # smallest positive float16: the floor of a scale, so an all-zero vector divides safely
 _NP_DTYPE = {"float16": np.float16, "int8": np.int8}
@@ -135,6 +139,7 @@ class FeatureCache:
                 raise DatasetError(f"{self.root / BLOCKS}: expected {num_blocks} increasing block starts from 0 "
                                    f"below {n}; {rebuild}")
             self.scales = self._map(SCALES, np.float16, (num_blocks, d))
+        self.frame_ids = self._map(FRAME_IDS, np.uint8, (total,)) if self.meta.get("frame_ids") else None
 
     def _load_npy(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         path = self.root / name
@@ -176,6 +181,7 @@ class FeatureCache:
         names = [FEATURES[self.dtype], OFFSETS, META]
         names += [SCALES] if self.dtype == "int8" else []
         names += [BLOCKS] if self.int8_scales == "channel" else []
+        names += [FRAME_IDS] if self.frame_ids is not None else []
         return [self.root / n for n in names]
 
     @property
@@ -202,11 +208,15 @@ class FeatureCache:
         width = max([1, *spans])
         hidden = np.zeros((len(indices), width, self.hidden_size), dtype=np.float32)
         mask = np.zeros((len(indices), width), dtype=np.int64)
+        frames = None if self.frame_ids is None else np.zeros((len(indices), width), dtype=np.int64)
         for row, i in enumerate(indices):
             hidden[row, : spans[row]] = self.rows(i)
             mask[row, : spans[row]] = 1
+            if frames is not None:
+                frames[row, : spans[row]] = self.frame_ids[int(self.offsets[i]):int(self.offsets[i + 1])]
         return BackboneOutput(torch.from_numpy(hidden).to(device=device, dtype=dtype),
-                              torch.from_numpy(mask).to(device))
+                              torch.from_numpy(mask).to(device),
+                              frame_ids=None if frames is None else torch.from_numpy(frames).to(device))
 
 
 # ------------------------------------------------------------------ writing
@@ -238,11 +248,23 @@ def _write_cache(root: Path, batches, num_samples: int, hidden_size: int, key: s
                  dtype: str, int8_scales: str | None) -> None:
     offsets, block_starts = [0], []
     expected = 0
+    with_frames: bool | None = None  # whether the batches carry frame_ids (all of them or none)
     with open(root / FEATURES[dtype], "wb") as fh, \
-            (open(root / SCALES, "wb") if int8_scales else open(os.devnull, "wb")) as sh:
+            (open(root / SCALES, "wb") if int8_scales else open(os.devnull, "wb")) as sh, \
+            open(root / FRAME_IDS, "wb") as frames_fh:
         for indices, feats in batches:
             hs = feats.hidden_states.detach().float()
             mask = feats.attention_mask.bool()
+            if with_frames is None:
+                with_frames = feats.frame_ids is not None
+            elif with_frames != (feats.frame_ids is not None):
+                raise ValidationError("feature cache batches must all carry frame_ids or none")
+            if with_frames:
+                ids = feats.frame_ids.detach().cpu()
+                if ids.shape != mask.shape or (ids[mask.cpu()] < 0).any() or (ids[mask.cpu()] > 255).any():
+                    raise ValidationError(f"backbone frame_ids of shape {tuple(ids.shape)} do not match the attention "
+                                          f"mask {tuple(mask.shape)} as indices 0..255")
+                frames_fh.write(ids[mask.cpu()].to(torch.uint8).numpy().tobytes())
             if hs.shape[-1] != hidden_size:
                 raise ValidationError(f"backbone returned hidden size {hs.shape[-1]}, declared {hidden_size}")
             rows = []
@@ -280,6 +302,10 @@ def _write_cache(root: Path, batches, num_samples: int, hidden_size: int, key: s
             "total_tokens": offsets[-1], "dtype": dtype, "key": key}
     if int8_scales:
         meta["int8_scales"] = int8_scales
+    if with_frames:
+        meta["frame_ids"] = True
+    else:
+        (root / FRAME_IDS).unlink()
     if int8_scales == "channel":
         np.save(root / BLOCKS, np.asarray(block_starts, dtype=np.int64))
         meta["num_blocks"] = len(block_starts)

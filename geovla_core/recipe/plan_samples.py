@@ -14,9 +14,25 @@ import numpy as np
 import torch
 
 from ..errors import DatasetError
-from ..types import PlanningInput, Trajectory
+from ..types import CURRENT_FRAME, PlanningInput, Trajectory
 
-__all__ = ["as_plan_sample", "PlanContext"]
+__all__ = ["as_plan_sample", "PlanContext", "planner_dataset"]
+
+
+def planner_dataset(dataset: Any, planner: Any) -> Any:
+    """``dataset`` as ``planner`` reads it: for a planner declaring earlier front frames (``input_frames``) a
+    dataset that can supply them (``with_input_frames``, e.g. a :class:`~geovla_core.scenes.SceneDataset`,
+    which renders them from the scenes' past agents) is asked to; any other dataset is returned as it is, its
+    inputs must carry them (``PlanningInput.past_images``; a missing one is a one-line error when encoding).
+    A planner reading the current image only gets ``dataset`` untouched (nothing is rendered)."""
+    from ..planner import input_frames
+
+    frames = input_frames(planner)
+    if frames == CURRENT_FRAME:
+        return dataset
+    view = getattr(dataset, "with_input_frames", None)
+    who = f"planner '{getattr(planner, 'name', type(planner).__name__)}'"
+    return view(frames, who) if callable(view) else dataset
 
 
 def as_plan_sample(item: Any, index: int) -> tuple[PlanningInput, Trajectory]:
@@ -49,6 +65,9 @@ class PlanContext:
             p = prompt(inp)
             digest.update(p.encode())
             digest.update(hashlib.blake2b(inp.image.tobytes(), digest_size=16).digest())
+            for t, past in zip(inp.past_times_s, inp.past_images):  # only inputs of a planner reading them
+                digest.update(f"{t:+.6f}".encode())
+                digest.update(hashlib.blake2b(past.tobytes(), digest_size=16).digest())
             hist.append(inp.history)
             ego.append(inp.ego_state.as_array())
             cmd.append(int(inp.command))

@@ -44,8 +44,7 @@ import numpy as np
 import torch
 
 from ..errors import ConfigError, ValidationError
-from ..planner import check_planner, images_to_tensor
-from ..types import stack_inputs
+from ..planner import check_planner, encode_inputs, input_frames
 from .checkpoint import latest_checkpoint, restore_decoder_run, rng_state, save_checkpoint
 from .config import OptimSettings
 from ..seeding import derive_seed, isolated_rng
@@ -53,7 +52,7 @@ from .distributed import all_reduce_sum, init_distributed, shutdown
 from .lora import FrozenParameterError, fingerprint
 from .optim import build_optimizer, build_scheduler, clip_gradients
 from .runlog import RunLog
-from .plan_samples import PlanContext, as_plan_sample
+from .plan_samples import PlanContext, as_plan_sample, planner_dataset
 from .progress import progress_bar
 
 #: reward_fn(dataset indices (one per sampled plan), poses (N, n, 3)) -> rewards (N,), invalid plans scoring 0
@@ -167,6 +166,7 @@ def reinforce(planner: Any, dataset: Sequence[Any], reward_fn: RewardFn, config:
     """
     cfg = config.validate() if isinstance(config, RLConfig) else load_rl_config(config)
     check_planner(planner)
+    dataset = planner_dataset(dataset, planner)  # with the earlier frames of a planner that reads them
     check_rl_decoder(planner.decoder)
     dist = init_distributed(cfg.device)
     try:
@@ -288,9 +288,8 @@ def _reinforce(planner, dataset, reward_fn, cfg: RLConfig, output_dir, resume, c
 
 def _encode(planner: Any, dataset: Sequence[Any], ctx: PlanContext, idx: Sequence[int], device: torch.device):
     inputs = [as_plan_sample(dataset[i], i)[0] for i in idx]
-    images = images_to_tensor(stack_inputs(inputs)["images"]).to(device)
     with torch.no_grad():
-        return planner.backbone.encode(images, [ctx.prompts[i] for i in idx])
+        return encode_inputs(planner.backbone, inputs, [ctx.prompts[i] for i in idx], input_frames(planner), device)
 
 
 def _rollout(planner, dataset, ctx, idx, decoder, reference, reward_fn, cfg: RLConfig, device) -> dict[str, Any]:

@@ -30,8 +30,7 @@ import numpy as np
 import torch
 
 from ..errors import ValidationError
-from ..planner import check_planner, images_to_tensor
-from ..types import stack_inputs
+from ..planner import check_planner, encode_inputs, input_frames
 from .config import CacheSettings, OptimSettings, Stage2Config, load_stage2_config  # noqa: F401 (re-exported)
 from .distributed import pick_device
 from .feature_cache import FeatureCache, build_feature_cache, open_if_valid
@@ -39,7 +38,7 @@ from ..seeding import isolated_rng
 from .checkpoint import latest_checkpoint, restore_decoder_run, rng_state, save_checkpoint
 from .lora import FrozenParameterError, fingerprint
 from .optim import autocast, build_optimizer, build_scheduler, clip_gradients
-from .plan_samples import PlanContext, as_plan_sample  # noqa: F401 (as_plan_sample re-exported)
+from .plan_samples import PlanContext, as_plan_sample, planner_dataset  # noqa: F401 (as_plan_sample re-exported)
 from .progress import progress_bar
 from .runlog import RunLog
 
@@ -59,10 +58,11 @@ class Stage2Result:
 
 
 def _encode(planner: Any, dataset: Sequence[Any], ctx: PlanContext, indices: Sequence[int], device: torch.device):
+    """F of samples ``indices``: the current images, and the earlier frames of a planner reading them."""
     inputs = [as_plan_sample(dataset[i], i)[0] for i in indices]
-    images = images_to_tensor(stack_inputs(inputs)["images"]).to(device)
     with torch.no_grad():
-        return planner.backbone.encode(images, [ctx.prompts[i] for i in indices])
+        return encode_inputs(planner.backbone, inputs, [ctx.prompts[i] for i in indices], input_frames(planner),
+                             device)
 
 
 def _backbone_key(fp: dict) -> str:
@@ -88,6 +88,7 @@ def finetune(planner: Any, dataset: Sequence[Any], config: Any = None, output_di
 def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_dir: str | Path, resume: bool,
               callbacks: Sequence[Callback]) -> Stage2Result:
     check_planner(planner)
+    dataset = planner_dataset(dataset, planner)  # with the earlier frames of a planner that reads them
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     backbone, decoder = planner.backbone, planner.decoder
@@ -122,7 +123,8 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
     # the cache holds F only; a decoder that runs the backbone's LLM on the prompt (needs_lm_inputs) reads more
     if cfg.cache.enabled and not getattr(decoder, "needs_lm_inputs", False):
         cache_dir = Path(cfg.cache.dir) if cfg.cache.dir else out / "feature_cache"
-        key = f"{_backbone_key(before)}:{ctx.data_key}"
+        frames = input_frames(planner)
+        key = f"{_backbone_key(before)}:{ctx.data_key}" + ("" if len(frames) == 1 else f":frames={list(frames)}")
         storage = {"dtype": cfg.cache.dtype, "int8_scales": cfg.cache.int8_scales}
         cache = open_if_valid(cache_dir, key, **storage) if cfg.cache.reuse else None
         if cache is None:

@@ -14,19 +14,20 @@ read; a problem raises :class:`~geovla_core.errors.DatasetError` naming the file
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 from PIL import Image
 
 from geovla_core.errors import DatasetError, GeovlaError
-from geovla_core.types import Command, EgoState, PlanningInput, Trajectory
+from geovla_core.types import CURRENT_FRAME, Command, EgoState, PlanningInput, Trajectory, check_input_frames
 
 from .camera import CameraConfig
 from .scene import AgentTracks, MapRef, Route, Scene
@@ -247,6 +248,19 @@ class SceneDataset:
         self._offsets = offsets
         self.summaries = [summaries[i] for i in keep]
         self.load_images = load_images
+        self.input_frames: tuple[float, ...] = CURRENT_FRAME
+
+    def with_input_frames(self, frames: Sequence[float], who: str = "the planner") -> "SceneDataset":
+        """This dataset (a shallow copy) whose samples' inputs carry the front images at ``frames`` (a planner's
+        ``input_frames``), the earlier ones rendered from each scene's past agents and ego history with the
+        dataset's camera (:func:`geovla_core.scenes.input_frames.with_input_frames`); ``self`` for the current
+        image only."""
+        frames = check_input_frames(frames, who)
+        if frames == self.input_frames:
+            return self
+        view = copy.copy(self)
+        view.input_frames, view._frames_who = frames, who
+        return view
 
     def __len__(self) -> int:
         return len(self._lines)
@@ -297,7 +311,12 @@ class SceneDataset:
 
     def __getitem__(self, i: int) -> SceneSample:
         sc = self.scene(i, load_image=True)
-        return SceneSample(sc.planning_input(), sc.expert, sc)
+        inp = sc.planning_input()
+        if self.input_frames != CURRENT_FRAME:
+            from .input_frames import with_input_frames
+
+            inp = with_input_frames(inp, sc, self.input_frames, self.camera, getattr(self, "_frames_who", "the planner"))
+        return SceneSample(inp, sc.expert, sc)
 
     def __iter__(self) -> Iterator[SceneSample]:
         for i in range(len(self)):
