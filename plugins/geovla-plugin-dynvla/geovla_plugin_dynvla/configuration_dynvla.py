@@ -21,7 +21,7 @@ class DynVLAConfig(DecoderConfig):
     # DynVLA's token interface at its published scale (see original())
     presets = {"original": dict(d_model=4096, num_layers=32, num_heads=32, ffn_dim=14336, ffn_type="swiglu",
                                 vocab_size=2048, normalization="quantile", bpe=True, cv_prefix=False,
-                                dynamics_transitions=2)}
+                                dynamics_transitions=2, past_frame=True)}
 
     num_poses: int = 8
     interval_s: float = 0.5
@@ -64,6 +64,9 @@ class DynVLAConfig(DecoderConfig):
     # filled when the backbone is attached: [module name, in_features, out_features] of each adapted layer
     decoder_lora_modules: Optional[list[list[Any]]] = None
     action_loss_weight: float = 1.0  # SFT loss = CE(dynamics) + action_loss_weight * CE(actions)
+    # DynVLA's second input image: the front camera 1 s before t, encoded by the same backbone; the decoder
+    # cross-attends to both frames' tokens (a learned embedding says which frame a token is of). On in original()
+    past_frame: bool = False
     # inputs scaling for the conditioning MLPs (metres, m/s)
     history_scale: float = 10.0
     state_scale: float = 10.0
@@ -118,7 +121,7 @@ class DynVLAConfig(DecoderConfig):
             raise ConfigError("dynvla config field 'decoder_lora_modules' must be a list of [name, in, out]")
         if not float(self.action_loss_weight) > 0:
             raise ConfigError(f"dynvla config field 'action_loss_weight' must be positive, got {self.action_loss_weight!r}")
-        for name in ("fit_on_train", "bpe", "cv_prefix", "dynamics_fitted", "decode_with_backbone"):
+        for name in ("fit_on_train", "bpe", "cv_prefix", "dynamics_fitted", "decode_with_backbone", "past_frame"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"dynvla config field '{name}' must be true or false, got {getattr(self, name)!r}")
         if self.vocab_size < 2 * self.max_coefficient + 1:
@@ -136,7 +139,8 @@ class DynVLAConfig(DecoderConfig):
     def original(cls, **overrides: Any) -> DynVLAConfig:
         """DynVLA's token interface at its published scale: an Emu3-8B-sized Llama-style decoder (d 4096,
         32 layers, 32 heads, SwiGLU width 14336), FAST with quantile normalisation, scale 10 and 2048 BPE
-        tokens, no constant-velocity symbols, 2 x (4 ego + 4 environment) dynamics tokens before the actions.
+        tokens, no constant-velocity symbols, 2 x (4 ego + 4 environment) dynamics tokens before the actions,
+        and both input images (the front camera at t - 1 s and at t, ``past_frame``).
 
         In DynVLA the VLM itself decodes these tokens: ``decode_with_backbone=True`` does that (the
         backbone's LLM continues the prompt, the tokens are new rows of its vocabulary, stage 2 trains only

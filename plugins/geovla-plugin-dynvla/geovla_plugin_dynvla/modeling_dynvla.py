@@ -32,7 +32,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from geovla_core import BackboneOutput, ValidationError, require_lm_decoding
+from geovla_core import BackboneOutput, ConfigError, ValidationError, require_lm_decoding
 
 from .configuration_dynvla import DynVLAConfig
 from .processing_dynvla import FASTActionTokenizer, cot_sequence
@@ -183,6 +183,9 @@ class DynVLADecoder(nn.Module):
         d = self.feature_dim if self.vlm else config.d_model
         if not self.vlm:
             self.feature_proj = nn.Sequential(nn.Linear(self.feature_dim, d), nn.LayerNorm(d))
+            if config.past_frame:  # which of the two input frames (t - 1 s, t) a backbone token is of
+                self.frame_emb = nn.Embedding(2, d)
+                nn.init.normal_(self.frame_emb.weight, std=0.1)
         self.history_mlp = _mlp(config.history_len * 3, d)
         self.state_mlp = _mlp(4, d)
         self.command_emb = nn.Embedding(4, d)
@@ -222,6 +225,11 @@ class DynVLADecoder(nn.Module):
         :class:`geovla_core.LanguageModelBackbone`. The backbone is referenced, not owned: its weights are
         neither in this decoder's parameters nor in its saved state."""
         backbone = require_lm_decoding(backbone, "decode_with_backbone", "dynvla")
+        if self.config.past_frame and not callable(getattr(backbone, "encode_frames", None)):
+            name = getattr(backbone, "family", None) or type(backbone).__name__
+            raise ConfigError(f"dynvla: past_frame with decode_with_backbone needs a backbone encoding both frames "
+                              f"in one prompt sequence (geovla_core.MultiFrameBackbone); backbone '{name}' does not "
+                              f"(set past_frame: false or decode_with_backbone: false)")
         if self.config.decoder_lora_rank:
             layers = [[n, int(m.in_features), int(m.out_features)]
                       for n, m in ((n, backbone.get_submodule(n)) for n in backbone.lora_targets().llm)]
@@ -421,6 +429,12 @@ class DynVLADecoder(nn.Module):
                                       "features do not hold it")
             return _LMMemory(features.lm_inputs.to(self.embed_rows.weight.dtype), features.attention_mask)
         memory = self.feature_proj(features.hidden_states.to(self.token_emb.weight.dtype))
+        if self.config.past_frame:
+            if features.frame_ids is None or features.frame_ids.shape != features.attention_mask.shape:
+                raise ValidationError("dynvla past_frame: the backbone features carry no frame_ids; encode both "
+                                      "input frames (t - 1 s, t) with geovla_core.encode_inputs / the planner's "
+                                      "input_frames")
+            memory = memory + self.frame_emb(features.frame_ids.clamp(0, 1))
         mask = features.attention_mask.bool()[:, None, None, :]  # True where attended
         return [layer.cross_attn.kv(memory) for layer in self.layers], mask
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from geovla_core import ConfigError, PretrainedPlanner
+from geovla_core import CURRENT_FRAME, ConfigError, PretrainedPlanner
 
 from .configuration_dynvla import DynVLAConfig
 from .modeling_dynvla import DynVLADecoder
@@ -21,6 +21,14 @@ class DynVLAPlanner(PretrainedPlanner):
     decoder_class = DynVLADecoder
     default_backbone = {"backbone": "llava", "backbone_config": {"tiny": {"seed": 0}}}  # geovla-adapter-hf
     decoder: DynVLADecoder
+
+    #: DynVLA's two input images (``past_frame``): the front camera 1 s before t and at t
+    PAST_FRAMES = (-1.0, 0.0)
+
+    @property
+    def input_frames(self) -> tuple[float, ...]:
+        """The front images the planner reads: ``(-1.0, 0.0)`` with ``past_frame``, else the current one."""
+        return self.PAST_FRAMES if self.decoder.config.past_frame else CURRENT_FRAME
 
     def __init__(self, backbone, decoder: DynVLADecoder, prompt_builder=None) -> None:
         super().__init__(backbone, decoder, prompt_builder)
