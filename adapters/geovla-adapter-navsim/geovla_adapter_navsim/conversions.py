@@ -16,10 +16,25 @@ from typing import Any
 
 import numpy as np
 
-from geovla_core import Command, EgoState, PlanningInput, Trajectory, ValidationError
+from geovla_core import CURRENT_FRAME, Command, EgoState, PlanningInput, Trajectory, ValidationError, check_input_frames
 
 CAMERAS = ("cam_f0", "cam_l0", "cam_l1", "cam_l2", "cam_r0", "cam_r1", "cam_r2", "cam_b0")
 NAVSIM_HISTORY_FRAMES = 4  # SceneFilter.num_history_frames default: 1.5 s of history + the current frame
+NAVSIM_FRAME_INTERVAL_S = 0.5  # AgentInput's history frames are 2 Hz
+
+
+def camera_frame_indices(frames: Sequence[float] = CURRENT_FRAME, num_frames: int = NAVSIM_HISTORY_FRAMES) -> tuple[int, ...]:
+    """A planner's ``input_frames`` (seconds from t) -> AgentInput history indices (the current frame is
+    ``num_frames - 1``; DynVLA's ``(-1.0, 0.0)`` -> ``(1, 3)``); a time off the 2 Hz grid or before the
+    first history frame is a one-line error."""
+    out = []
+    for t in check_input_frames(frames):
+        k = num_frames - 1 + int(round(t / NAVSIM_FRAME_INTERVAL_S))
+        if k < 0 or abs((k - num_frames + 1) * NAVSIM_FRAME_INTERVAL_S - t) > 1e-6:
+            raise ValidationError(f"the planner reads the front image at {t:+g} s, which is not one of NAVSIM's "
+                                  f"{num_frames} history frames at {NAVSIM_FRAME_INTERVAL_S:g} s")
+        out.append(k)
+    return tuple(out)
 
 
 def command_from_one_hot(value: Any, where: str = "driving_command") -> Command:
@@ -76,10 +91,13 @@ def _image(cameras: Any, name: str, frame: int) -> np.ndarray:
     return img
 
 
-def agent_input_to_planning_input(agent_input: Any, token: str | None = None, camera: str = "cam_f0") -> PlanningInput:
+def agent_input_to_planning_input(agent_input: Any, token: str | None = None, camera: str = "cam_f0",
+                                  frames: Sequence[float] = CURRENT_FRAME) -> PlanningInput:
     """A NAVSIM ``AgentInput`` -> :class:`~geovla_core.PlanningInput` for the current (last) frame:
     image = the current ``camera`` frame, history = every status's pose in the current rear-axle frame
-    (oldest first, the current pose at the origin), ego state and command = the current status's."""
+    (oldest first, the current pose at the origin), ego state and command = the current status's. With
+    earlier ``frames`` (a planner's ``input_frames``, e.g. DynVLA's ``(-1.0, 0.0)``) their recorded ``camera``
+    images become ``past_images`` (the sensor config must load them: :func:`camera_frame_indices`)."""
     statuses = list(getattr(agent_input, "ego_statuses", None) or [])
     if not statuses:
         raise ValidationError("AgentInput.ego_statuses is empty")
@@ -101,7 +119,11 @@ def agent_input_to_planning_input(agent_input: Any, token: str | None = None, ca
     if len(cameras) != len(statuses):
         raise ValidationError(f"AgentInput has {len(statuses)} ego statuses but {len(cameras)} camera frames")
     image = _image(cameras[-1], camera, len(cameras) - 1)
-    return PlanningInput(image=image, history=history, ego_state=ego, command=command, token=token)
+    frames = check_input_frames(frames)
+    indices = camera_frame_indices(frames, len(cameras))
+    past = tuple(_image(cameras[k], camera, k) for k in indices[:-1])
+    return PlanningInput(image=image, history=history, ego_state=ego, command=command, token=token,
+                         past_images=past, past_times_s=frames[:-1])
 
 
 def resample_trajectory(traj: Trajectory, num_poses: int, interval_s: float) -> np.ndarray:

@@ -52,8 +52,9 @@ class AgentInput:
 
 
 def fake_agent_input(global_poses: np.ndarray, command: int = 1, image: np.ndarray | None = None,
-                     in_global_frame: bool = False) -> AgentInput:
-    """As ``AgentInput.from_scene_dict_list``: poses to the current frame, float32; the image on the last frame."""
+                     in_global_frame: bool = False, earlier_images: dict[int, np.ndarray] | None = None) -> AgentInput:
+    """As ``AgentInput.from_scene_dict_list``: poses to the current frame, float32; the image on the last frame
+    (and ``earlier_images``: history index -> CAM_F0 image of an earlier frame)."""
     local = relative_poses(global_poses[-1], global_poses)
     statuses = []
     for i, pose in enumerate(global_poses):
@@ -65,6 +66,8 @@ def fake_agent_input(global_poses: np.ndarray, command: int = 1, image: np.ndarr
                                   driving_command=one_hot, in_global_frame=in_global_frame))
     cams = [Cameras() for _ in global_poses]
     cams[-1].cam_f0.image = image if image is not None else np.full((8, 16, 3), 77, dtype=np.uint8)
+    for k, img in (earlier_images or {}).items():
+        cams[k].cam_f0.image = img
     return AgentInput(statuses, cams, [None] * len(global_poses))
 
 #: 4 world-frame poses (x, y, heading) at 2 Hz of a car driving north-east, UTM-sized coordinates

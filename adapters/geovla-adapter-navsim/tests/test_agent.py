@@ -64,6 +64,26 @@ def test_agent_runs_the_saved_planner_like_geovla(agent_module, saved_planner):
     np.testing.assert_allclose(traj.poses, want.astype(np.float32), atol=1e-6)
 
 
+def test_agent_loads_and_feeds_the_earlier_frame_a_planner_reads(agent_module, tmp_path: Path):
+    with registered_backbone_family():
+        torch.manual_seed(0)
+        planner = get_registry("planner").get("dynvla")({"backbone": TINY_FAMILY, **TINY_DYNVLA, "past_frame": True})
+        planner.save_pretrained(tmp_path / "planner")
+        agent = agent_module.GeovlaAgent(str(tmp_path / "planner"))
+        assert agent.get_sensor_config().cam_f0 == [1, 3]  # t - 1 s and t, from the planner's input_frames
+        image = planning_dataset(1, seed=3)[0][0].image
+        earlier = planning_dataset(1, seed=4)[0][0].image
+        ai = fake_agent_input(WORLD, command=1, image=image, earlier_images={1: earlier})
+        traj = agent.compute_trajectory(ai)
+        from geovla_adapter_navsim.conversions import agent_input_to_planning_input
+
+        x = agent_input_to_planning_input(ai, frames=(-1.0, 0.0))
+        assert (x.past_images[0] == earlier).all()
+        np.testing.assert_allclose(traj.poses, planner.eval().plan(x).poses.astype(np.float32), atol=1e-6)
+        with pytest.raises(RuntimeError, match=r"cameras\[1\].cam_f0.image is empty"):
+            agent.compute_trajectory(fake_agent_input(WORLD, command=1, image=image))
+
+
 def test_agent_errors(agent_module, tmp_path: Path):
     agent = agent_module.GeovlaAgent(str(tmp_path))
     with pytest.raises(Exception, match="not a saved geovla planner"):

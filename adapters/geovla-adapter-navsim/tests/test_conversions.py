@@ -101,3 +101,20 @@ def test_sensor_config_fields():
     assert sensor_config_fields([0, 3, 3])["cam_f0"] == [0, 3]
     with pytest.raises(ValidationError, match="unknown NAVSIM camera"):
         sensor_config_fields(camera="cam_x")
+
+
+def test_earlier_camera_frames_for_a_planner_reading_them():
+    from geovla_adapter_navsim.conversions import camera_frame_indices
+
+    assert camera_frame_indices() == (3,) and camera_frame_indices((-1.0, 0.0)) == (1, 3)
+    with pytest.raises(ValidationError, match="-0.7 s, which is not one of NAVSIM's 4 history frames"):
+        camera_frame_indices((-0.7, 0.0))
+    with pytest.raises(ValidationError, match="-2 s"):
+        camera_frame_indices((-2.0, 0.0))
+    now, before = np.full((8, 16, 3), 7, np.uint8), np.full((8, 16, 3), 200, np.uint8)
+    ai = fake_agent_input(WORLD, image=now, earlier_images={1: before})
+    x = agent_input_to_planning_input(ai, frames=(-1.0, 0.0))
+    assert x.past_times_s == (-1.0,) and (x.past_images[0] == 200).all() and (x.image == 7).all()
+    assert agent_input_to_planning_input(ai).past_images == ()  # a planner reading the current image only
+    with pytest.raises(ValidationError, match=r"AgentInput.cameras\[1\].cam_f0.image is empty"):
+        agent_input_to_planning_input(fake_agent_input(WORLD, image=now), frames=(-1.0, 0.0))

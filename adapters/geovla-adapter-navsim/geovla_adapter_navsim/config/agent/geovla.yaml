@@ -5,7 +5,7 @@ _convert_: 'all'
 
 planner_path: ???      # a folder saved by planner.save_pretrained / geovla finetune
 planner_name: null     # the registered planner (default: the name recorded in the folder)
-camera_frames: [3]     # history frames whose CAM_F0 image is loaded (3 = the current one of 4)
+camera_frames: null    # history frames whose CAM_F0 image is loaded (null: those the planner reads; 3 = current)
 device: cpu
 
 trajectory_sampling:
