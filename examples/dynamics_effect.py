@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from effect_setup import HELD_OUT_MAPS, add_data_args, build_data
+from effect_setup import add_data_args, build_data
 
 
 def tokenizer_losses(tok, dataset, indices=None, limit: int = 200) -> dict[str, float]:
@@ -41,38 +41,24 @@ def main() -> None:
     add_data_args(ap, "runs/dynamics_effect")
     args = ap.parse_args()
 
-    from geovla_core.quickstart.report import paired_difference
     from geovla_core.seeding import derive_seed
 
     t0 = time.perf_counter()
     data = build_data(args)
     rows: dict = {}
-    latency: dict = {}
+    planners: dict = {}
     results_tok: dict = {}
     seed = derive_seed(args.seed, "stage2", "dynvla")
     for label, extra in (("without dynamics tokens", {}), ("with dynamics tokens", {"dynamics_transitions": 2})):
-        planner = data.stage2("dynvla", seed, extra, run=label.replace(" ", "_"))
+        planner = planners[label] = data.stage2("dynvla", seed, extra, run=label.replace(" ", "_"))
         rows[label] = data.evaluate(f"DynVLA {label}", planner, seed)
         tok = planner.decoder.dynamics_tokenizer
         if tok is not None:
             results_tok[label] = {k: tokenizer_losses(tok, ds, data.evaluators[k].indices if k in data.evaluators else None)
                                   for k, ds in (("training scenes", data.train), *data.sets.items())}
-        x = data.sets[HELD_OUT_MAPS][0].input
-        planner.plan(x)
-        t = time.perf_counter()
-        for _ in range(20):
-            planner.plan(x)
-        latency[label] = (time.perf_counter() - t) / 20
-    results: dict = {"args": vars(args), "train_scenes": len(data.train), "latency_s": latency,
-                     "dynamics_tokenizer_losses": results_tok, "sets": {}}
-    for k in data.evaluators:
-        a, b = rows["with dynamics tokens"][k], rows["without dynamics tokens"][k]
-        d, lo, hi = paired_difference(a, b)
-        results["sets"][k] = {"pdms_without": b.summary["score"], "pdms_with": a.summary["score"],
-                              "with_minus_without": {"mean": d, "ci95": [lo, hi]},
-                              "n_invalid": [b.summary["n_invalid"], a.summary["n_invalid"]]}
-        print(f"{k:26s} without {100 * b.summary['score']:5.1f}  with {100 * a.summary['score']:5.1f}"
-              f"  diff {100 * d:+5.1f} [{100 * lo:+5.1f}, {100 * hi:+5.1f}]", flush=True)
+    results: dict = {"args": vars(args), "train_scenes": len(data.train), "latency_s": data.latency(planners),
+                     "dynamics_tokenizer_losses": results_tok,
+                     "sets": data.paired(rows, "with dynamics tokens", "without dynamics tokens")}
     results["seconds"] = time.perf_counter() - t0
     data.write_results(results)
 

@@ -1,4 +1,5 @@
-"""What the effect examples share (``dynamics_effect.py``, ``rl_effect.py``): the quickstart's data and stage 2.
+"""What the effect examples share (``dynamics_effect.py``, ``past_frame_effect.py``, ``rl_effect.py``): the
+quickstart's data, stage 2, the paired comparison on both held-out sets and the planning latency.
 
 The quickstart's configuration (geovla_core/configs/quickstart.yaml) scaled by the command line: scenes on
 the bundled maps (two maps held out), a second held-out set of new scenes on the training maps, the tiny
@@ -66,6 +67,45 @@ class EffectData:
             with isolated_rng(derive_seed(seed, "eval")):
                 scores[k] = ev.evaluate_planner(label, planner)[0]
         return scores
+
+    def plan_input(self, planner: Any, name: str = HELD_OUT_MAPS, index: int = 0) -> Any:
+        """Sample ``index`` of held-out set ``name`` as ``planner`` reads it (with the earlier front frames of a
+        planner declaring them, rendered by the scene dataset)."""
+        from geovla_core.recipe.plan_samples import planner_dataset
+
+        return planner_dataset(self.sets[name], planner)[index].input
+
+    def latency(self, planners: dict[str, Any], calls: int = 20) -> dict[str, float]:
+        """Mean ``plan()`` seconds of each planner on one held-out input (built once per planner, not timed),
+        the calls interleaved so that load changes hit every planner alike."""
+        import time
+
+        inputs = {label: self.plan_input(p) for label, p in planners.items()}
+        for label, p in planners.items():
+            p.plan(inputs[label])  # warm-up
+        spent = {label: 0.0 for label in planners}
+        for _ in range(calls):
+            for label, p in planners.items():
+                t = time.perf_counter()
+                p.plan(inputs[label])
+                spent[label] += time.perf_counter() - t
+        return {label: v / calls for label, v in spent.items()}
+
+    def paired(self, rows: dict[str, dict[str, Any]], with_label: str, without_label: str) -> dict[str, Any]:
+        """Per held-out set: PDMS of both arms, the per-scene paired difference (with minus without) and its 95 %
+        bootstrap interval, invalid counts; one printed line per set."""
+        from geovla_core.quickstart.report import paired_difference
+
+        out = {}
+        for k in self.evaluators:
+            a, b = rows[with_label][k], rows[without_label][k]
+            d, lo, hi = paired_difference(a, b)
+            out[k] = {"n_scenes": b.summary["n_scenes"], "pdms_without": b.summary["score"],
+                      "pdms_with": a.summary["score"], "with_minus_without": {"mean": d, "ci95": [lo, hi]},
+                      "n_invalid": [b.summary["n_invalid"], a.summary["n_invalid"]]}
+            print(f"{k:26s} without {100 * b.summary['score']:5.1f}  with {100 * a.summary['score']:5.1f}"
+                  f"  diff {100 * d:+5.1f} [{100 * lo:+5.1f}, {100 * hi:+5.1f}]", flush=True)
+        return out
 
     def write_results(self, results: dict[str, Any]) -> None:
         (self.out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
