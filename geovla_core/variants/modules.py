@@ -30,7 +30,7 @@ import torch
 from torch import nn
 
 from ..errors import ConfigError, ValidationError
-from ..planner import BackboneOutput, VLAPlanner, images_to_tensor
+from ..planner import BackboneOutput, VLAPlanner, encode_batch, images_to_tensor, input_frames
 from ..types import InvalidPlan, PlanningInput, Trajectory, plans_from_poses, stack_inputs
 from .map_inputs import POLYLINE_FEATURES, lane_labels, map_polylines
 
@@ -104,8 +104,12 @@ class VariantDecoder(nn.Module):
                                   f"geovla's stage 2 and plan through VariantPlanner")
         hs = features.hidden_states
         tokens, mask, aux = self.module({k: v.to(hs.device) for k, v in side.items()})
+        ids = features.frame_ids  # the variant's tokens count as the current frame's (the last input frame)
+        if ids is not None:
+            ids = torch.cat([ids, ids.max().clamp_min(0).expand(*mask.shape).to(ids.dtype)], 1)
         return BackboneOutput(torch.cat([hs, tokens.to(hs.dtype)], 1),
-                              torch.cat([features.attention_mask, mask.to(features.attention_mask.dtype)], 1)), aux
+                              torch.cat([features.attention_mask, mask.to(features.attention_mask.dtype)], 1),
+                              frame_ids=ids), aux
 
     def predict(self, features, history, ego_state, command):
         return self.inner.predict(self.augment(features)[0], history, ego_state, command)
@@ -122,15 +126,16 @@ class VariantPlanner(VLAPlanner):
     def __init__(self, planner: Any, decoder: VariantDecoder):
         super().__init__(planner.backbone, decoder, planner.prompt_builder)
         self._inner_prompts = getattr(planner, "prompts", None)
+        self.input_frames = input_frames(planner)  # the wrapped planner's frames (e.g. DynVLA's t - 1 s)
 
     def prompts(self, inputs: Sequence[PlanningInput]) -> list[str]:
         return self._inner_prompts(inputs) if callable(self._inner_prompts) else super().prompts(inputs)
 
     @torch.no_grad()
     def plan_batch(self, inputs: Sequence[PlanningInput]) -> list[Trajectory | InvalidPlan]:
-        batch = stack_inputs(inputs)
+        batch = stack_inputs(inputs, self.input_frames)
         device = next(self.decoder.parameters()).device
-        feats = self.backbone.encode(images_to_tensor(batch["images"]).to(device), self.prompts(inputs))
+        feats = encode_batch(self.backbone, batch, self.prompts(inputs), device)
         feats = dataclasses.replace(feats, side=self.decoder.inference_inputs(inputs))
         poses = self.decoder.predict(feats, torch.from_numpy(batch["history"]).to(device),
                                      torch.from_numpy(batch["ego_state"]).to(device),

@@ -70,3 +70,24 @@ def test_a_variant_trains_in_stage2_and_plans(variant, scenes, tmp_path):
         plans = planner.plan_batch(inputs)
         assert len(plans) == 3 and all(np.isfinite(p.poses).all() for p in plans)
         assert np.allclose(planner.plan(inputs[0]).poses, plans[0].poses, atol=1e-4)
+
+
+def test_a_variant_keeps_the_earlier_frames_of_the_planner_it_wraps(scenes, tmp_path):
+    class Seen(TokenDecoder):
+        def predict(self, features, *a):
+            self.frame_ids = features.frame_ids
+            return super().predict(features, *a)
+
+    class TwoFrames(VLAPlanner):
+        input_frames = (-1.0, 0.0)
+
+    with torch_threads(1):
+        torch.manual_seed(0)
+        planner = add_variant(TwoFrames(TinyBackbone(16), Seen()), "lanes", {"dim": 16}, [scenes])
+        assert planner.input_frames == (-1.0, 0.0)
+        finetune(planner, scenes, {"max_steps": 2, "batch_size": 4, "progress": False, "save_planner": False},
+                 tmp_path / "two")
+        x = scenes.with_input_frames((-1.0, 0.0))[0].input
+        assert np.isfinite(planner.plan(x).poses).all()
+        ids = planner.decoder.inner.frame_ids
+        assert ids is not None and set(ids.unique().tolist()) == {0, 1}
