@@ -7,6 +7,11 @@ Layout of a dataset directory::
     scenes.jsonl      one JSON record per scene (see Scene.to_record), in the same order
     front/<token>.png the front-camera image of each scene (RGB)
 
+The manifest's ``floats`` says how the records keep their floats: ``rounded`` (poses to 0.1 mm / 1e-4 rad,
+velocities, sizes and the route to 1 mm; what ``geovla scenes build`` writes, and every dataset written before
+the field existed) or ``exact`` (full precision, so every scene reads back bit for bit; what a recorded-dataset
+source such as NAVSIM's writes, see :func:`geovla_core.scenes.sources.build_from_source`). Both read the same.
+
 The loader indexes the byte offset of every line when opened and parses a record only when it is
 asked for, so ``SceneDataset(root)[i]`` costs one line and one image. Every record is validated on
 read; a problem raises :class:`~geovla_core.errors.DatasetError` naming the file, the line and the field.
@@ -53,13 +58,14 @@ class SceneSample:
 
 class DatasetWriter:
     """Writes scenes (with images) into a new dataset directory; :meth:`close` writes the manifest.
+    ``exact_floats`` stores every float at full precision (manifest ``floats: exact``), else rounded.
 
     The dataset is built in a temporary sibling of ``root`` and renamed into place by :meth:`close`
     (see :mod:`geovla_core.atomic`): an error or Ctrl-C inside the ``with`` block leaves no dataset (or
     the old one, untouched); ``overwrite`` replaces an earlier dataset completely."""
 
     def __init__(self, root: str | Path, camera: CameraConfig, *, overwrite: bool = False,
-                 info: Mapping[str, Any] | None = None) -> None:
+                 info: Mapping[str, Any] | None = None, exact_floats: bool = False) -> None:
         from geovla_core.atomic import AtomicDir
 
         self.root = Path(root)
@@ -69,6 +75,7 @@ class DatasetWriter:
         (self._dir / IMAGE_DIR).mkdir()
         self.camera = camera
         self.info = dict(info or {})
+        self.exact_floats = bool(exact_floats)
         self._fh = open(self._dir / RECORDS, "w", encoding="utf-8")
         self._summaries: list[dict[str, str]] = []
         self._tokens: set[str] = set()
@@ -91,7 +98,7 @@ class DatasetWriter:
         else:
             rel = f"{IMAGE_DIR}/{scene.token}.png"
             Image.fromarray(scene.image).save(self._dir / rel, compress_level=1)
-        self._fh.write(json.dumps(scene.to_record(rel), separators=(",", ":")) + "\n")
+        self._fh.write(json.dumps(scene.to_record(rel, exact=self.exact_floats), separators=(",", ":")) + "\n")
         self._summaries.append({"token": scene.token, "split": scene.split, "map": scene.map_ref.name,
                                 "kind": scene.kind, "command": scene.command.name.lower(),
                                 "scenario": scene.scenario})
@@ -103,6 +110,7 @@ class DatasetWriter:
         count = lambda key: dict(sorted(Counter(r[key] for r in s).items()))  # noqa: E731
         manifest = {
             "format": FORMAT, "format_version": FORMAT_VERSION, "num_scenes": len(s),
+            "floats": "exact" if self.exact_floats else "rounded",
             "camera": self.camera.to_dict(),
             "counts": {"command": count("command"), "map": count("map"), "kind": count("kind"),
                        "scenario": count("scenario"), "split": count("split")},
@@ -264,6 +272,11 @@ class SceneDataset:
 
     def __len__(self) -> int:
         return len(self._lines)
+
+    @property
+    def exact_floats(self) -> bool:
+        """Whether the records hold their floats at full precision (manifest ``floats: exact``)."""
+        return self.manifest.get("floats") == "exact"
 
     def _record(self, i: int) -> tuple[dict, str]:
         if not -len(self) <= i < len(self):

@@ -97,6 +97,13 @@ def _arr(value: Any, shape: tuple, what: str, dtype=np.float64) -> np.ndarray:
     return a
 
 
+def _stored(a: np.ndarray, decimals: int, exact: bool) -> list:
+    """``a`` as nested lists of floats for JSON: as they are (``json`` writes a float's shortest repr, which
+    reads back to the same float) or rounded to ``decimals``."""
+    a = np.asarray(a, dtype=np.float64)
+    return (a if exact else a.round(decimals)).tolist()
+
+
 @dataclass(frozen=True)
 class AgentTracks:
     """Other agents over ``frames`` steps of ``interval_s`` from the scene time (frame 0 = now).
@@ -146,10 +153,12 @@ class AgentTracks:
         """Poses (T, N, 3) and velocities (T, N, 2) in the ego frame of ``ego_pose``."""
         return world_to_ego_poses(self.poses, ego_pose), rotate_vectors(self.velocity, -float(ego_pose[2]))
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, exact: bool = False) -> dict[str, Any]:
+        """JSON form; ``exact`` keeps every float as it is, else sizes and velocities to 1 mm(/s) and poses to
+        0.1 mm / 1e-4 rad (see :meth:`Scene.to_record`)."""
         return {
-            "ids": list(self.ids), "types": list(self.types), "sizes": self.sizes.round(3).tolist(),
-            "poses": self.poses.round(4).tolist(), "velocity": self.velocity.round(3).tolist(),
+            "ids": list(self.ids), "types": list(self.types), "sizes": _stored(self.sizes, 3, exact),
+            "poses": _stored(self.poses, 4, exact), "velocity": _stored(self.velocity, 3, exact),
             "valid": self.valid.astype(int).tolist(), "interval_s": self.interval_s,
         }
 
@@ -179,8 +188,9 @@ class Route:
             raise ValidationError("Route.centerline needs at least 2 points")
         object.__setattr__(self, "centerline", c)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"lane_ids": list(self.lane_ids), "centerline": self.centerline.round(3).tolist()}
+    def to_dict(self, exact: bool = False) -> dict[str, Any]:
+        """JSON form; ``exact`` keeps the centreline as it is, else to 1 mm."""
+        return {"lane_ids": list(self.lane_ids), "centerline": _stored(self.centerline, 3, exact)}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "Route":
@@ -283,21 +293,28 @@ class Scene:
         ok = tracks.valid[k] if tracks.num_agents else np.zeros(0, bool)
         return tracks.poses[k, ok], tracks.sizes[ok], tuple(t for t, v in zip(tracks.types, ok) if v)
 
-    def to_record(self, image_path: str | None) -> dict[str, Any]:
-        """The JSON record of the dataset's ``scenes.jsonl`` (see :mod:`geovla_core.scenes.dataset`)."""
+    def to_record(self, image_path: str | None, *, exact: bool = False) -> dict[str, Any]:
+        """The JSON record of the dataset's ``scenes.jsonl`` (see :mod:`geovla_core.scenes.dataset`).
+
+        ``exact`` writes every float at full precision, so the record reads back to the very same scene (what
+        scenes from a recorded dataset need, e.g. NAVSIM's, to score as their source scores them). Otherwise
+        poses are kept to 0.1 mm / 1e-4 rad and velocities, sizes and the route to 1 mm: smaller, and a seeded
+        build writes the same bytes even where another CPU's libm differs in the last bits.
+        """
+        exact = bool(exact)
         return {
             "token": self.token, "kind": self.kind, "scenario": self.scenario, "split": self.split,
             "map": {"path": self.map_ref.path, "name": self.map_ref.name},
-            "ego_pose": self.ego_pose.round(4).tolist(),
-            "history": self.history.round(4).tolist(),
-            "ego_state": {"velocity": list(np.round(self.ego_state.velocity, 4)),
-                          "acceleration": list(np.round(self.ego_state.acceleration, 4))},
+            "ego_pose": _stored(self.ego_pose, 4, exact),
+            "history": _stored(self.history, 4, exact),
+            "ego_state": {"velocity": _stored(np.asarray(self.ego_state.velocity, np.float64), 4, exact),
+                          "acceleration": _stored(np.asarray(self.ego_state.acceleration, np.float64), 4, exact)},
             "command": self.command.name.lower(),
-            "expert": {"poses": self.expert.poses.round(4).tolist(), "interval_length": self.expert.interval_s},
-            "agents": self.agents.to_dict(),
-            "route": None if self.route is None else self.route.to_dict(),
+            "expert": {"poses": _stored(self.expert.poses, 4, exact), "interval_length": self.expert.interval_s},
+            "agents": self.agents.to_dict(exact),
+            "route": None if self.route is None else self.route.to_dict(exact),
             "image": image_path,
             "image_shape": None if self.image is None else list(np.asarray(self.image).shape),
             "meta": self.meta,
-            **({} if self.past_agents is None else {"past_agents": self.past_agents.to_dict()}),
+            **({} if self.past_agents is None else {"past_agents": self.past_agents.to_dict(exact)}),
         }

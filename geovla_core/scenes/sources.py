@@ -39,7 +39,8 @@ def build_from_source(source: str, out: str | Path, *, data: str | Path, split: 
                       **options: Any) -> dict[str, Any]:
     """Write every scene the source ``source`` reads from ``data`` / ``split`` as a scene dataset in
     ``out``; returns the manifest. :class:`DatasetWriter` builds it aside and moves it into place when
-    complete, so ``out`` is readable only once every scene is in."""
+    complete, so ``out`` is readable only once every scene is in. Recorded data is stored losslessly (floats at
+    full precision, manifest ``floats: exact``): a NAVSIM scene read back scores exactly as the one built."""
     src = get_scene_source(source)
     writer = None
     shape = None
@@ -51,7 +52,7 @@ def build_from_source(source: str, out: str | Path, *, data: str | Path, split: 
             if writer is None:
                 shape = img.shape
                 writer = DatasetWriter(out, CameraConfig(height=int(img.shape[0]), width=int(img.shape[1])),
-                                       overwrite=overwrite,
+                                       overwrite=overwrite, exact_floats=True,
                                        info={"source": source, "data": str(Path(data).resolve()), "split": split,
                                              "maps": None if maps is None else str(Path(maps).resolve())})
             if img.shape != shape:
