@@ -6,9 +6,10 @@ Per window (see :func:`geovla_plugin_nuplan.openscene.scene_windows`), as NAVSIM
 * token = the current frame's token (frame ``num_history - 1``); ``ego_pose`` = its world rear-axle pose
   (``ego2global_translation``, yaw of ``ego2global_rotation``);
 * history = the 4 history frames' poses in the current ego frame; ``ego_state`` = the current
-  ``ego_dynamic_state`` (vx, vy, ax, ay, ego frame); ``command`` = its ``driving_command`` one-hot
-  (left, straight, right, unknown);
-* expert = frames +1 .. +8 (0.5 s apart) in the current ego frame (``get_future_trajectory(8)``);
+  ``ego_dynamic_state`` (vx, vy, ax, ay, ego frame) as float32 values, as NAVSIM's ``EgoStatus`` and metric cache
+  hold it; ``command`` = its ``driving_command`` one-hot (left, straight, right, unknown);
+* expert = frames +1 .. +8 (0.5 s apart) in the current ego frame (``get_future_trajectory(8)``); both with
+  NAVSIM's own arithmetic (:func:`.openscene.relative_poses`, :func:`.openscene.quaternion_yaw`);
 * route = what NAVSIM's PDM-Closed makes of the current frame's ``roadblock_ids`` (:mod:`.pdm_map`): the
   corrected route's lanes and lane connectors (the metric cache's ``route_lane_ids``) and its centreline;
   ``meta["speed_limit_mps"]`` is PDM-Closed's speed limit (None: its 15 m/s fallback);
@@ -17,7 +18,8 @@ Per window (see :func:`geovla_plugin_nuplan.openscene.scene_windows`), as NAVSIM
   current frame to the last future frame (5 s), linearly interpolated to 51 frames at 0.1 s (heading
   unwrapped), valid from a track's first to its last box (gaps interpolated across; a track seen once
   keeps that box in every frame), static objects with zero velocity, as NAVSIM's
-  ``_interpolate_gt_observation`` does;
+  ``_interpolate_gt_observation`` does (:func:`.raw_metric_cache.observation`: the tracks of NAVSIM's metric
+  cache, with its arithmetic; an object type outside NAVSIM's is an error naming the frame);
 * image = the current frame's real ``CAM_F0`` JPEG, kept byte for byte.
 """
 
@@ -31,14 +33,14 @@ import numpy as np
 from PIL import Image
 
 from geovla_core.errors import DatasetError
-from geovla_core.scenes.frames import rotate_vectors, world_to_ego_poses, wrap_angle
+from geovla_core.scenes.frames import rotate_vectors, wrap_angle
 from geovla_core.scenes.labels import classify_expert
 from geovla_core.scenes.scene import TRACK_FRAMES, TRACK_INTERVAL_S, AgentTracks, MapRef, Route, Scene, load_map_cached
 from geovla_core.scenes.sources import RecordedScene
 from geovla_core.types import Command, EgoState, Trajectory
 
 from .nuplan_map import find_map_file
-from .openscene import FRAME_INTERVAL_S, LogWindow, frame_pose, log_files, read_log, scene_windows
+from .openscene import FRAME_INTERVAL_S, LogWindow, frame_pose, log_files, read_log, relative_poses, scene_windows
 
 __all__ = ["CAMERA", "navsim_scene", "iter_navsim_scenes", "read_scene_filter"]
 
@@ -106,30 +108,27 @@ def _past_agents(window: LogWindow) -> AgentTracks:
 
 
 def _agents(window: LogWindow, where: str) -> AgentTracks:
-    frames = window.frames[window.num_history - 1:]
-    t_frames = np.arange(len(frames)) * FRAME_INTERVAL_S
-    ids, types, sizes, per = _annotations(frames)
-    n = len(ids)
-    times = np.arange(TRACK_FRAMES) * TRACK_INTERVAL_S
+    """The observation NAVSIM's metric cache holds (:func:`.raw_metric_cache.observation`, the same arithmetic bit
+    for bit), as tracks: frames where a track is not observed hold its nearest observed state."""
+    from .raw_metric_cache import observation
+
+    tracks = observation(window.frames[window.num_history - 1:], where, window.num_history - 1)
+    n = len(tracks)
     poses = np.zeros((TRACK_FRAMES, n, 3))
     velocity = np.zeros((TRACK_FRAMES, n, 2))
     valid = np.zeros((TRACK_FRAMES, n), bool)
-    for a in range(n):
-        ks = np.array(sorted(per[a]))
-        st = np.stack([per[a][k][0] for k in ks])
-        vv = np.stack([per[a][k][1] for k in ks])
-        st[:, 2] = np.unwrap(st[:, 2])
-        tk = t_frames[ks]
-        for d in range(3):
-            poses[:, a, d] = np.interp(times, tk, st[:, d])
-        for d in range(2):
-            velocity[:, a, d] = np.interp(times, tk, vv[:, d])
-        poses[:, a, 2] = wrap_angle(poses[:, a, 2])
-        if len(ks) == 1:  # seen once: NAVSIM repeats that box in every frame
-            valid[:, a] = True
-        else:  # between its first and last box, gaps interpolated across (NAVSIM's interp1d)
-            valid[:, a] = (times >= tk[0] - 1e-9) & (times <= tk[-1] + 1e-9)
-    return AgentTracks(tuple(ids), tuple(types), np.array(sizes).reshape(n, 2), poses, velocity, valid)
+    for a, track in enumerate(tracks):
+        seen = np.isfinite(track.states).all(axis=1)
+        if len(track.states) != TRACK_FRAMES or not seen.any():
+            raise DatasetError(f"{where}: track {track.token!r} has no observed state in the 51-frame observation")
+        ks = np.flatnonzero(seen)
+        near = ks[np.abs(np.arange(TRACK_FRAMES)[:, None] - ks[None, :]).argmin(axis=1)]
+        poses[:, a] = track.states[near, :3]
+        velocity[:, a] = track.states[near, 3:5]
+        valid[:, a] = seen
+    return AgentTracks(tuple(t.token for t in tracks), tuple(t.type for t in tracks),
+                       np.array([(t.length, t.width) for t in tracks], dtype=np.float64).reshape(n, 2),
+                       poses, velocity, valid, TRACK_INTERVAL_S)
 
 
 _MAP_APIS: dict[str, Any] = {}
@@ -177,11 +176,12 @@ def navsim_scene(window: LogWindow, maps_root: str | Path, sensor_root: str | Pa
     ego = frame_pose(cur)
     poses = np.stack([frame_pose(f) for f in window.frames])
     h = window.num_history
-    history = world_to_ego_poses(poses[:h], ego)
-    future = world_to_ego_poses(poses[h:h + 8], ego)
+    history = relative_poses(ego, poses[:h])  # AgentInput's history and Scene's future trajectory, as NAVSIM
+    future = relative_poses(ego, poses[h:h + 8])
     if len(future) < 8:
         raise DatasetError(f"{where}: needs 8 future frames, the window has {len(future)}")
-    dyn = np.asarray(cur["ego_dynamic_state"], dtype=np.float64).reshape(-1)
+    # NAVSIM's EgoStatus (what agents see) and its metric cache's ego state hold velocity and acceleration as float32
+    dyn = np.asarray(cur["ego_dynamic_state"]).reshape(-1).astype(np.float32).astype(np.float64)
     img, data, img_path = _front_image(window, Path(sensor_root), where)
     route, speed_limit = _pdm_route(map_path, window, where)
     scene = Scene(

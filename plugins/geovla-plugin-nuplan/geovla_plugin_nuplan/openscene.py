@@ -15,7 +15,6 @@ current frame's token.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -26,7 +25,7 @@ from geovla_core.errors import DatasetError
 from geovla_core.io import BUILTIN_GLOBALS, NUMPY_GLOBALS, safe_load
 
 __all__ = ["OPENSCENE_GLOBALS", "FRAME_KEYS", "NUM_HISTORY_FRAMES", "NUM_FUTURE_FRAMES", "read_log",
-           "scene_windows", "frame_pose", "log_files", "LogWindow"]
+           "scene_windows", "frame_pose", "relative_poses", "log_files", "LogWindow"]
 
 #: exactly what an OpenScene log pickle may name
 OPENSCENE_GLOBALS = {**NUMPY_GLOBALS, **BUILTIN_GLOBALS}
@@ -135,9 +134,28 @@ def scene_windows(frames: Sequence[dict[str, Any]], log_path: str | Path = "<log
 
 
 def quaternion_yaw(q: Sequence[float]) -> float:
-    """Yaw of a (w, x, y, z) quaternion (pyquaternion's ``yaw_pitch_roll[0]``, as NAVSIM uses it)."""
-    w, x, y, z = (float(v) for v in q)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    """``pyquaternion.Quaternion(*q).yaw_pitch_roll[0]`` of a (w, x, y, z) quaternion, as NAVSIM computes the ego
+    heading, with its arithmetic: normalised first unless of unit length within 1e-14, and pyquaternion's
+    ``2 (w z - x y)`` numerator (not the textbook ``w z + x y``; the two differ once pitch and roll are not 0)."""
+    q = np.asarray(q, dtype=np.float64).reshape(-1)
+    if not abs(1.0 - np.dot(q, q)) < 1e-14:
+        n = np.sqrt(np.dot(q, q))
+        if n > 0:
+            q = q / n
+    return float(np.arctan2(2 * (q[0] * q[3] - q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2)))
+
+
+def relative_poses(origin: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """World poses ``(n, 3)`` in the frame of the pose ``origin``, with NAVSIM's arithmetic
+    (``convert_absolute_to_relative_se2_array``: subtract, rotate by ``-heading`` as a matrix product, headings
+    normalised through ``arctan2(sin, cos)``), as NAVSIM's ``Scene`` / ``AgentInput`` make the ego's future and
+    history."""
+    theta = -float(origin[2])
+    r = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
+    rel = np.asarray(poses, dtype=np.float64) - np.asarray(origin, dtype=np.float64)[None]
+    rel[..., :2] = rel[..., :2] @ r.T
+    rel[:, 2] = np.arctan2(np.sin(rel[:, 2]), np.cos(rel[:, 2]))
+    return rel
 
 
 def frame_pose(frame: dict[str, Any]) -> np.ndarray:

@@ -30,6 +30,7 @@ from geovla_core.scoring import EgoInit, MapPolygon, ScoringScene, Track
 
 from .ego_pose import box_center, rear_axle
 from .map_api import MapAPI
+from .openscene import quaternion_yaw, relative_poses
 from .pdm_map import PDMClosedMap, pdm_closed_map
 
 NUM_HISTORY_FRAMES, NUM_FUTURE_FRAMES = 4, 10
@@ -40,17 +41,6 @@ GT_STEP_S, TIME_HORIZON_S, INTERPOLATE_STEP_S = 0.5, 5.0, 0.1
 
 def _normalize(a):
     return np.arctan2(np.sin(a), np.cos(a))
-
-
-def pyquaternion_yaw(q: Sequence[float]) -> float:
-    """``pyquaternion.Quaternion(*q).yaw_pitch_roll[0]`` for ``(w, x, y, z)``, as NAVSIM computes the ego
-    heading (normalised first unless of unit length within 1e-14)."""
-    q = np.asarray(q, dtype=np.float64).reshape(-1)
-    if not abs(1.0 - np.dot(q, q)) < 1e-14:
-        n = np.sqrt(np.dot(q, q))
-        if n > 0:
-            q = q / n
-    return float(np.arctan2(2 * (q[0] * q[3] - q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2)))
 
 
 @dataclass
@@ -68,7 +58,7 @@ class _Frame:
 def _frame(d: dict[str, Any], where: str) -> _Frame:
     try:
         t = np.asarray(d["ego2global_translation"], dtype=np.float64).reshape(-1)
-        pose = np.array([t[0], t[1], pyquaternion_yaw(d["ego2global_rotation"])], dtype=np.float64)
+        pose = np.array([t[0], t[1], quaternion_yaw(d["ego2global_rotation"])], dtype=np.float64)
         dyn = d["ego_dynamic_state"]
         velocity = np.array(dyn[:2], dtype=np.float32)
         acceleration = np.array(dyn[2:], dtype=np.float32)
@@ -134,6 +124,13 @@ def interpolate_observation(frames: list[_Frame]) -> tuple[Track, ...]:
                     states[i] = s
         tracks.append(Track(token, kind, length, width, height, states))
     return tuple(tracks)
+
+
+def observation(frames: Sequence[dict[str, Any]], where: str = "log", first_index: int = 0) -> tuple[Track, ...]:
+    """NAVSIM's 51-frame observation from frame dicts starting at the current frame (the current one and the 10
+    after it are used): the tracks :func:`build_metric_cache` stores. ``first_index`` numbers the frames in errors."""
+    n = int(TIME_HORIZON_S / GT_STEP_S) + 1
+    return interpolate_observation([_frame(f, f"{where}, frame {first_index + i}") for i, f in enumerate(frames[:n])])
 
 
 def _detections(frame: _Frame) -> tuple[Track, ...]:
@@ -228,21 +225,11 @@ def build_metric_cache(frames: Sequence[dict[str, Any]], api: MapAPI, where: str
     pdm = pdm_closed_map(api, rear, center, current.roadblock_ids, where=f"{where}, frame {NUM_HISTORY_FRAMES - 1}")
     future = parsed[NUM_HISTORY_FRAMES - 1:]
     observation = interpolate_observation(future[:int(TIME_HORIZON_S / GT_STEP_S) + 1])
-    expert = _relative(pose, np.array([f.pose for f in future[1:num_trajectory_frames + 1]]))
+    expert = relative_poses(pose, np.array([f.pose for f in future[1:num_trajectory_frames + 1]]))
     log_name = str(frames[NUM_HISTORY_FRAMES - 1].get("log_name", ""))
     red = [i for i in current.red_lights if i in pdm.route_lane_ids]  # NAVSIM keeps the on-route ones
     return RawMetricCache(current.token, log_name, ego, np.array([*center, pose[2]]), current.velocity,
                           _detections(current), red, observation, pdm, expert)
-
-
-def _relative(origin: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """``convert_absolute_to_relative_se2_array``."""
-    theta = -origin[2]
-    r = np.array([[np.cos(theta), -np.sin(theta)], [np.sin(theta), np.cos(theta)]])
-    rel = poses - origin[None]
-    rel[..., :2] = rel[..., :2] @ r.T
-    rel[:, 2] = _normalize(rel[:, 2])
-    return rel
 
 
 def log_scenes(log: str | Path) -> list[list[dict[str, Any]]]:
