@@ -143,14 +143,23 @@ def _in_order(futures: list[Future], pools: Sequence[ProcessPoolExecutor]) -> It
             f.cancel()
 
 
+def _exit_code(proc, deadline: float) -> int | None:
+    """``proc``'s exit code, waiting until ``deadline``. The pool's own thread joins the same process at
+    the same time: whichever ``waitpid`` loses sees no child and reads None for a moment, until the
+    winner has stored the code on the shared handle, so poll instead of trusting one ``join``."""
+    while True:
+        proc.join(max(0.0, min(0.05, deadline - time.monotonic())))
+        if proc.exitcode is not None or time.monotonic() >= deadline:
+            return proc.exitcode
+
+
 def _dead_workers(pools: Sequence[ProcessPoolExecutor], wait_s: float = 2.0) -> str:
     """Which worker processes ended and how; the pool itself ends the others with SIGTERM."""
     deadline = time.monotonic() + wait_s
     deaths = []
     for pool in pools:
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
-            proc.join(max(0.0, deadline - time.monotonic()))
-            code = proc.exitcode
+            code = _exit_code(proc, deadline)
             if code is None or code == 0 or code == -signal.SIGTERM:
                 continue
             if code < 0:
