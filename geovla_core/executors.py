@@ -114,7 +114,14 @@ class LocalExecutor(Executor):
         if self.workers == 1 or len(tasks) <= 1:
             return (fn(t) for t in tasks)
         pools = self._ensure_pools()
-        futures: list[Future] = [pools[i % len(pools)].submit(fn, t) for i, t in enumerate(tasks)]
+        futures: list[Future] = []
+        for i, t in enumerate(tasks):
+            try:
+                futures.append(pools[i % len(pools)].submit(fn, t))
+            except BrokenProcessPool:  # a worker was killed while the later tasks were still being queued
+                for f in futures:
+                    f.cancel()
+                raise ExecutorError(f"task {i + 1} of {len(tasks)} did not start: {_dead_workers(pools)}") from None
         return _in_order(futures, pools)
 
     def close(self) -> None:

@@ -69,3 +69,52 @@ def test_a_killed_worker_is_one_executor_error_and_the_executor_starts_afresh(af
         with pytest.raises(ExecutorError, match=r"did not finish: local worker process \d+ was killed by SIGKILL"):
             list(ex.map(_sigkill_on_one, range(4)))
         assert list(ex.map(_pid_and_square, range(4)))[3][1] == 9  # new workers replace the broken pool
+
+
+class _LateExitCode:
+    """A process handle whose exit code appears only on the third join, as when the pool's own thread
+    wins the ``waitpid`` race and stores the code a moment later."""
+
+    pid = 4242
+
+    def __init__(self):
+        self.joins = 0
+
+    def join(self, timeout=None):
+        self.joins += 1
+
+    @property
+    def exitcode(self):
+        return -signal.SIGKILL if self.joins >= 3 else None
+
+
+class _PoolOf:
+    def __init__(self, *procs):
+        self._processes = {p.pid: p for p in procs}
+
+
+def test_an_exit_code_read_late_still_names_the_pid_and_signal():
+    from geovla_core.executors import _dead_workers
+
+    proc = _LateExitCode()
+    assert _dead_workers([_PoolOf(proc)]) == (
+        "local worker process 4242 was killed by SIGKILL (out of memory, or killed from outside)")
+    assert proc.joins == 3
+
+
+def test_a_worker_killed_while_tasks_are_queued_is_one_executor_error(monkeypatch):
+    from concurrent.futures.process import BrokenProcessPool, ProcessPoolExecutor
+
+    real_submit = ProcessPoolExecutor.submit
+    calls = []
+
+    def submit_breaks_on_the_third(self, fn, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise BrokenProcessPool("A child process terminated abruptly")
+        return real_submit(self, fn, *args, **kwargs)
+
+    monkeypatch.setattr(ProcessPoolExecutor, "submit", submit_breaks_on_the_third)
+    with LocalExecutor(2) as ex:
+        with pytest.raises(ExecutorError, match=r"^task 3 of 5 did not start: "):
+            ex.map(_pid_and_square, range(5))
