@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import builtins
 import os
-import time
 import warnings
 
 import numpy as np
@@ -80,13 +79,21 @@ def test_directory_and_empty_file(tmp_path):
 
 
 # -- item 13 ---------------------------------------------------------------------------------------
-def test_huge_opendrive_roads_are_refused_before_sampling(tmp_path):
+def _never(what):
+    def fail(*args, **kwargs):
+        raise AssertionError(f"{what} was reached: the map should have been refused before it")
+    return fail
+
+
+def test_huge_opendrive_roads_are_refused_before_sampling(tmp_path, monkeypatch):
+    from geovla_core.maps.formats.opendrive import build as odr_build
+
     p = xodr(tmp_path, [road(str(i), 99999.0, y=10.0 * i) for i in range(50)])
-    t0 = time.perf_counter()
+    # "before sampling" is checked by structure, not by a wall-clock bound (flaky on a busy machine)
+    monkeypatch.setattr(odr_build, "sample_section", _never("lane sampling"))
     with pytest.raises(MapError, match=r"asks for 5000 km of lanes \(50 roads\), more than the \d+ km allowed "
                                        r"for a \d+\.\d KB file; set GEOVLA_MAP_MAX_LANE_KM"):
         load_map(p)
-    assert time.perf_counter() - t0 < 5
 
 
 def test_long_self_overlapping_arc_is_refused_fast(tmp_path, monkeypatch):
@@ -94,10 +101,12 @@ def test_long_self_overlapping_arc_is_refused_fast(tmp_path, monkeypatch):
     with pytest.raises(MapError, match="asks for 100 km of lanes"):
         load_map(p)
     monkeypatch.setenv("GEOVLA_MAP_MAX_LANE_KM", "200")  # raised: now the winding check answers, quickly
-    t0 = time.perf_counter()
+    from geovla_core.maps import model
+
+    # quickly = before the lane outline is built and repaired (make_valid took minutes on this arc)
+    monkeypatch.setattr(model.shapely, "make_valid", _never("outline repair (make_valid)"))
     with pytest.raises(MapError, match=r"lane 1:0:-1: turns through 573 degrees over \d+ m, more than a full circle"):
         load_map(p)
-    assert time.perf_counter() - t0 < 30
 
 
 def test_raised_limit_lets_a_long_straight_road_load(tmp_path, monkeypatch):
