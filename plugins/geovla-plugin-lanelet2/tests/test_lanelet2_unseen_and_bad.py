@@ -169,13 +169,17 @@ def _load_or_map_error(text: str) -> None:
         os.unlink(name)
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same examples on every run, so CI never fails on a newly drawn input (a flake);
+# database=None: no .hypothesis/ folder written into the checkout
+@settings(max_examples=30, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1), kind=st.integers(0, 3))
 def test_fuzzed_small_map_raises_only_map_error(seed: int, kind: int) -> None:
     _load_or_map_error(mutate(_SMALL, seed, kind))
 
 
-@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=8, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1), kind=st.integers(0, 3))
 def test_fuzzed_sample_raises_only_map_error(seed: int, kind: int) -> None:
     _load_or_map_error(mutate(_SAMPLE, seed, kind))

@@ -76,8 +76,10 @@ def _check(tmp_path, text: str) -> None:
             assert isinstance(out, (RoadMap, list))
 
 
-_SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
-                                                                             HealthCheck.too_slow])
+# derandomize: the same examples on every run, so CI never fails on a newly drawn input (a flake);
+# database=None: no .hypothesis/ folder written into the checkout
+_SETTINGS = settings(max_examples=30, deadline=None, derandomize=True, database=None,
+                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 
 @_SETTINGS

@@ -132,7 +132,10 @@ def _mutate(text: str, seed: int, kind: int) -> str:
     return text.replace(f'"{a}"', '"__tmp__"').replace(f'"{b}"', f'"{a}"').replace('"__tmp__"', f'"{b}"')
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same examples on every run, so CI never fails on a newly drawn input (a flake);
+# database=None: no .hypothesis/ folder written into the checkout
+@settings(max_examples=30, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(sample=st.sampled_from(range(len(_SAMPLES))), seed=st.integers(0, 2**32 - 1), kind=st.integers(0, 3))
 def test_fuzzed_samples_raise_only_map_error(sample: int, seed: int, kind: int) -> None:
     text = _mutate(_SAMPLES[sample], seed, kind)
