@@ -161,17 +161,26 @@ def test_plan_batch_is_finite_and_a_replaced_backbone_decodes(backbone, samples)
 
 
 def test_rl_log_probs_flow_into_psi_only(backbone, samples):
-    planner = _planner(backbone)
-    dec = planner.decoder
-    x = decoder_inputs(planner, samples[:2])
-    torch.manual_seed(0)
-    poses, tokens = dec.rl_sample(*x, group=3)
-    assert poses.shape == (6, 8, 3) and torch.isfinite(poses).all()
-    logp = dec.rl_log_prob(*x, tokens)
-    assert logp.shape == tokens.shape and torch.isfinite(logp).all() and (logp <= 0).all()
-    logp.sum().backward()
-    assert dec.head_rows.weight.grad is not None and dec.embed_rows.weight.grad is not None
-    assert all(p.grad is None for p in backbone.parameters())
+    # the backbone frozen as the RL trainer holds it (recipe/rl.py), not as an earlier test of this module (stage 2)
+    # happened to leave the shared fixture: alone or in another order it was still trainable and this failed
+    trainable = [p.requires_grad for p in backbone.parameters()]
+    backbone.requires_grad_(False)
+    try:
+        planner = _planner(backbone)
+        dec = planner.decoder
+        x = decoder_inputs(planner, samples[:2])
+        torch.manual_seed(0)
+        poses, tokens = dec.rl_sample(*x, group=3)
+        assert poses.shape == (6, 8, 3) and torch.isfinite(poses).all()
+        logp = dec.rl_log_prob(*x, tokens)
+        assert logp.shape == tokens.shape and torch.isfinite(logp).all() and (logp <= 0).all()
+        logp.sum().backward()
+        # embed_rows feed the LLM's input: its gradient has come back through the frozen LLM
+        assert dec.head_rows.weight.grad is not None and dec.embed_rows.weight.grad is not None
+        assert all(p.grad is None for p in backbone.parameters())
+    finally:
+        for p, flag in zip(backbone.parameters(), trainable):
+            p.requires_grad_(flag)
 
 
 def test_a_backbone_without_an_llm_decoder_is_named(samples):
