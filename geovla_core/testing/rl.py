@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 import torch
 
-from .helpers import TinyBackbone, decoder_inputs
+from .helpers import TinyBackbone, decoder_inputs, torch_threads
 
 __all__ = ["RLPlannerTests"]
 
@@ -72,15 +72,15 @@ class RLPlannerTests:
         from ..recipe.stage2 import finetune
 
         ds, tokens, reward = scenes
-        torch.set_num_threads(1)
-        torch.manual_seed(0)
-        planner = type(self).build({"backbone": TinyBackbone().eval(), **self.config})
-        finetune(planner, ds, {"max_steps": self.stage2_steps, "batch_size": 6, "progress": False, "device": "cpu",
-                               "optim": {"lr": 3e-3}, "save_planner": False}, tmp_path / "s2")
-        before = self._sampled_pdms(planner, ds, tokens, reward)
-        res = reinforce(planner, ds, lambda idx, poses: reward([tokens[i] for i in idx], poses),
-                        {"steps": 20, "scenes_per_step": 6, "device": "cpu", "progress": False,
-                         "optim": {"lr": 1e-2}, "save_planner": False, **self.rl}, tmp_path / "rl")
-        after = self._sampled_pdms(planner, ds, tokens, reward)
-        assert after > before + self.min_gain, (before, after)
-        assert res.reward_samples_per_s > 0 and np.isfinite([r["loss"] for r in res.history]).all()
+        with torch_threads(1):  # restored afterwards: a bare set_num_threads(1) leaked into every later test
+            torch.manual_seed(0)
+            planner = type(self).build({"backbone": TinyBackbone().eval(), **self.config})
+            finetune(planner, ds, {"max_steps": self.stage2_steps, "batch_size": 6, "progress": False, "device": "cpu",
+                                   "optim": {"lr": 3e-3}, "save_planner": False}, tmp_path / "s2")
+            before = self._sampled_pdms(planner, ds, tokens, reward)
+            res = reinforce(planner, ds, lambda idx, poses: reward([tokens[i] for i in idx], poses),
+                            {"steps": 20, "scenes_per_step": 6, "device": "cpu", "progress": False,
+                             "optim": {"lr": 1e-2}, "save_planner": False, **self.rl}, tmp_path / "rl")
+            after = self._sampled_pdms(planner, ds, tokens, reward)
+            assert after > before + self.min_gain, (before, after)
+            assert res.reward_samples_per_s > 0 and np.isfinite([r["loss"] for r in res.history]).all()
