@@ -150,28 +150,17 @@ class DrivableMap:
         """``(n_polygons, 8)``: per polygon an oriented rectangle holding all its vertices (origin = its first
         vertex, unit axis along the vertices' principal direction, min / max extent along and across it),
         a tighter box than the bounds for the roads that do not run along x or y (:func:`_inside_rectangles`)."""
-        n = len(self.geometries)
-        out = np.zeros((n, 8))
-        out[:, 2] = 1.0
-        out[:, 4::2], out[:, 5::2] = -np.inf, np.inf  # no vertices: nothing is rejected
-        if n == 0:
-            return out
-        xy, idx = shapely.get_coordinates(self.geometries, return_index=True)
-        count = np.bincount(idx, minlength=n)
-        has = np.flatnonzero(count)
-        first = np.searchsorted(idx, has)
-        origin = np.zeros((n, 2))
-        origin[has] = xy[first]
-        d = xy - origin[idx]
-        mean = np.stack([np.bincount(idx, d[:, k], minlength=n) for k in range(2)], axis=1) / np.maximum(count, 1)[:, None]
-        c = d - mean[idx]
-        sxx, syy, sxy = (np.bincount(idx, w, minlength=n) for w in (c[:, 0] ** 2, c[:, 1] ** 2, c[:, 0] * c[:, 1]))
-        theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-        out[:, :2], out[:, 2], out[:, 3] = origin, np.cos(theta), np.sin(theta)
-        u, v = _along_across(d, out[idx])
-        out[has, 4], out[has, 5] = np.minimum.reduceat(u, first), np.maximum.reduceat(u, first)
-        out[has, 6], out[has, 7] = np.minimum.reduceat(v, first), np.maximum.reduceat(v, first)
-        return out
+        return _vertex_rectangles(self.geometries)
+
+    @staticmethod
+    def rectangles_of(maps: list[DrivableMap]) -> list[np.ndarray]:
+        """:attr:`rectangles` of many maps, those not computed yet in one call."""
+        todo = [m for m in maps if "rectangles" not in m.__dict__]
+        if todo:
+            rects = _vertex_rectangles(np.concatenate([m.geometries for m in todo]))
+            for m, r in zip(todo, np.split(rects, np.cumsum([len(m.geometries) for m in todo])[:-1])):
+                m.__dict__["rectangles"] = r  # where functools.cached_property keeps it
+        return [m.rectangles for m in maps]
 
     @functools.cached_property
     def wanted_by_point(self) -> np.ndarray:
@@ -186,6 +175,33 @@ class DrivableMap:
         if len(self.intersection_idx) == 0:
             return np.zeros(points.shape[:-1], dtype=bool)
         return self.points_in_polygons(points)[..., self.intersection_idx].any(axis=-1)
+
+
+def _vertex_rectangles(geometries: np.ndarray) -> np.ndarray:
+    """:attr:`DrivableMap.rectangles` of a geometry array, in one call for the polygons of many maps (each
+    polygon's sums run over its own vertices in order, so the rows are the same as map by map)."""
+    n = len(geometries)
+    out = np.zeros((n, 8))
+    out[:, 2] = 1.0
+    out[:, 4::2], out[:, 5::2] = -np.inf, np.inf  # no vertices: nothing is rejected
+    if n == 0:
+        return out
+    xy, idx = shapely.get_coordinates(geometries, return_index=True)
+    count = np.bincount(idx, minlength=n)
+    has = np.flatnonzero(count)
+    first = np.searchsorted(idx, has)
+    origin = np.zeros((n, 2))
+    origin[has] = xy[first]
+    d = xy - origin[idx]
+    mean = np.stack([np.bincount(idx, d[:, k], minlength=n) for k in range(2)], axis=1) / np.maximum(count, 1)[:, None]
+    c = d - mean[idx]
+    sxx, syy, sxy = (np.bincount(idx, w, minlength=n) for w in (c[:, 0] ** 2, c[:, 1] ** 2, c[:, 0] * c[:, 1]))
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    out[:, :2], out[:, 2], out[:, 3] = origin, np.cos(theta), np.sin(theta)
+    u, v = _along_across(d, out[idx])
+    out[has, 4], out[has, 5] = np.minimum.reduceat(u, first), np.maximum.reduceat(u, first)
+    out[has, 6], out[has, 7] = np.minimum.reduceat(v, first), np.maximum.reduceat(v, first)
+    return out
 
 
 def _along_across(d: np.ndarray, rect: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -220,6 +236,7 @@ def _inside_rectangles(x: np.ndarray, y: np.ndarray, rect: np.ndarray) -> np.nda
 
 
 _BLOCK = 1 << 15  # elements per block of :func:`_inside_rectangles`
+_PAIR_BLOCK = 2048  # (window, polygon) pairs per block of :func:`ego_areas_of_maps`
 
 
 def _flags(n: int, idx: np.ndarray) -> np.ndarray:
@@ -276,22 +293,34 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
     win_x, win_y = np.ascontiguousarray(win[..., 0]), np.ascontiguousarray(win[..., 1])  # rows gathered below
     lo = np.stack([win_x.min(axis=1), win_y.min(axis=1)], axis=1)
     hi = np.stack([win_x.max(axis=1), win_y.max(axis=1)], axis=1)
-    b = bounds[gg]
-    meet = (b[:, 0] <= hi[pp, 0]) & (b[:, 2] >= lo[pp, 0]) & (b[:, 1] <= hi[pp, 1]) & (b[:, 3] >= lo[pp, 1])
-    pp, gg, b = pp[meet], gg[meet], b[meet]
-    x, y = win_x[pp], win_y[pp]  # (pairs, w)
-    near = (x >= b[:, 0, None]) & (x <= b[:, 2, None]) & (y >= b[:, 1, None]) & (y <= b[:, 3, None])
-    near &= wanted.T[gg][:, np.arange(w) % _POINTS_PER_BOX]
-    near &= real[pp % n_win]
-    if len(gg):  # the exact test only where the point is inside the polygon's vertex rectangle
-        near &= _inside_rectangles(x, y, np.concatenate([m.rectangles for m in maps])[gg])
-    pair, kk = np.nonzero(near)
-    first_point = (pp // n_win) * k + (pp % n_win) * w  # of each pair's window, in box * 6 + which point
-    point_idx = first_point[pair] + kk  # = box * 6 + which point of the box
-    poly_idx = gg[pair]
-    if len(point_idx):
-        hit = shapely.contains_xy(geoms[poly_idx], x[pair, kk], y[pair, kk])
-        point_idx, poly_idx = point_idx[hit], poly_idx[hit]
+    rect = np.concatenate(DrivableMap.rectangles_of(maps))
+    want = wanted.T[:, np.arange(w) % _POINTS_PER_BOX]  # (n_polygons, w): the polygon matters for the point
+    # in blocks of (window, polygon) pairs, so that the (pairs, w) temporaries and the exact tests' inputs stay
+    # in cache (for a whole chunk they are tens of MB); the blocks' hits, in order, are those of one pass
+    parts = []
+    for i in range(0, len(pp), _PAIR_BLOCK):
+        pb, gb = pp[i:i + _PAIR_BLOCK], gg[i:i + _PAIR_BLOCK]
+        b = bounds[gb]
+        meet = (b[:, 0] <= hi[pb, 0]) & (b[:, 2] >= lo[pb, 0]) & (b[:, 1] <= hi[pb, 1]) & (b[:, 3] >= lo[pb, 1])
+        pb, gb, b = pb[meet], gb[meet], b[meet]
+        if not len(pb):
+            continue
+        x, y = win_x[pb], win_y[pb]  # (pairs, w)
+        near = (x >= b[:, 0, None]) & (x <= b[:, 2, None]) & (y >= b[:, 1, None]) & (y <= b[:, 3, None])
+        near &= want[gb]
+        near &= real[pb % n_win]
+        near &= _inside_rectangles(x, y, rect[gb])  # the exact test only inside the polygon's vertex rectangle
+        pair, kk = np.nonzero(near)
+        if not len(pair):
+            continue
+        first_point = (pb // n_win) * k + (pb % n_win) * w  # of each pair's window, in box * 6 + which point
+        point_b, poly_b = first_point[pair] + kk, gb[pair]  # point = box * 6 + which point of the box
+        hit = shapely.contains_xy(geoms[poly_b], x[pair, kk], y[pair, kk])
+        parts.append((point_b[hit], poly_b[hit]))
+    if parts:
+        point_idx, poly_idx = (np.concatenate(v) for v in zip(*parts))
+    else:
+        point_idx = poly_idx = np.empty(0, dtype=np.int64)
     lane_l, drv_l, route_l, inter_l = ([getattr(m, f) for m in maps]
                                        for f in ("is_lane", "is_drivable", "is_route", "is_intersection"))
     is_lane, is_drv, is_route, is_inter = (np.concatenate(v) if v else np.empty(0, dtype=bool)
