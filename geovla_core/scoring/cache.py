@@ -40,6 +40,8 @@ def scene_fingerprint(scene: ScoringScene) -> str:
     if ref is not None:
         parts.append(ref)
     h.update(np.concatenate([np.ravel(np.asarray(p, dtype=np.float64)) for p in parts]).data)
+    if ref is not None and scene.reference_time_us is not None:  # only then: scenes without times keep their hash
+        h.update(b"reference_time_us" + np.ascontiguousarray(scene.reference_time_us, dtype=np.int64).data)
     return h.hexdigest()
 
 

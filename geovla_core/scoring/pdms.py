@@ -189,7 +189,8 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
     to_plan = [k for k, (_, p, ref, _) in live.items() if ref is None and p.scene.reference_trajectory is None]
     ref_inputs: dict[int, np.ndarray] = _isolated(
         lambda ks: dict(zip(ks, reference_proposal_states_many([live[k][1].scene.ego for k in ks],
-                                                               [live[k][1].scene.reference_trajectory for k in ks]))),
+                                                               [live[k][1].scene.reference_trajectory for k in ks],
+                                                               [live[k][1].scene.reference_time_us for k in ks]))),
         given, fail)
     for k in given:
         if k not in ref_inputs:

@@ -11,6 +11,9 @@ The on-disk form is the fixture format ``navsim-ref-scene/1`` (see
   vx, vy]`` of the box centre (world-frame velocity) at 0.0 ... 5.0 s, ``null`` where absent;
 * ``reference_trajectory`` (optional): 41 rear-axle states ``[x, y, heading, ...]`` at t0 + k * 0.1 s,
   PDM-Closed's output (its 51 states may be given); without it the built-in PDM-Closed plans one;
+* ``reference_time_us`` (optional): the reference states' own times, one increasing integer microsecond time per
+  state (2 or more states then), for a stored trajectory off that grid: the scorer samples those states at
+  NAVSIM's query times, as NAVSIM samples a metric cache's trajectory;
 * ``agent_trajectory`` (optional): a trajectory to score (the fixtures' "proposal 1"), ``[x, y, heading]``
   rows in the ego rear-axle frame at ``agent_interval_s`` (default 0.5 s);
 * ``expert_trajectory`` (optional): the logged human driver's future, same frame, at
@@ -90,6 +93,7 @@ class ScoringScene:
     ego: EgoInit
     tracks: tuple[Track, ...] = ()
     reference_trajectory: np.ndarray | None = None  # (41, >=3) world frame rear axle
+    reference_time_us: np.ndarray | None = None  # (n,) int64 times of its states; None: t0 + k * 0.1 s
     agent_trajectory: np.ndarray | None = None  # (n, 3) ego frame
     agent_interval_s: float = 0.5
     expert_trajectory: np.ndarray | None = None  # (n, 3) ego frame, logged human driver
@@ -135,6 +139,8 @@ class ScoringScene:
         }
         if self.reference_trajectory is not None:
             out["reference_trajectory"] = self.reference_trajectory.tolist()
+        if self.reference_trajectory is not None and self.reference_time_us is not None:
+            out["reference_time_us"] = [int(t) for t in self.reference_time_us]
         if self.agent_trajectory is not None:
             out["agent_trajectory"] = self.agent_trajectory.tolist()
             out["agent_interval_s"] = self.agent_interval_s
@@ -215,6 +221,22 @@ def _track(d: Any, where: str) -> Track:
     return Track(token, typ, length, width, height, states, sizes)
 
 
+def _reference_times(value: Any, reference: np.ndarray | None, where: str) -> np.ndarray:
+    """``reference_time_us``: one increasing integer microsecond time per reference state."""
+    if reference is None:
+        raise SceneFormatError(f"{where}: given without a reference_trajectory")
+    if not isinstance(value, list) or len(value) != len(reference):
+        n = len(value) if isinstance(value, list) else type(value).__name__
+        raise SceneFormatError(f"{where}: expected a list of {len(reference)} integer times (one per "
+                               f"reference_trajectory state), got {n}")
+    for i, t in enumerate(value):
+        if isinstance(t, bool) or not isinstance(t, int) or not -2**63 <= t < 2**63:
+            raise SceneFormatError(f"{where}[{i}]: expected an integer time in microseconds, got {t!r}")
+        if i and t <= value[i - 1]:
+            raise SceneFormatError(f"{where}[{i}]: times must increase, got {t} after {value[i - 1]}")
+    return np.asarray(value, dtype=np.int64)
+
+
 def scene_from_dict(d: Any, where: str = "scene") -> ScoringScene:
     """Parse and validate one ``navsim-ref-scene/1`` object; errors name ``where``, the token and field."""
     if not isinstance(d, Mapping):
@@ -267,7 +289,11 @@ def scene_from_dict(d: Any, where: str = "scene") -> ScoringScene:
             raise SceneFormatError(f"{where}.tracks: duplicate track_token {t.token!r}")
         seen.add(t.token)
     ref = d.get("reference_trajectory")
-    ref_arr = None if ref is None else _array(ref, f"{where}.reference_trajectory", 3, min_rows=NUM_STATES, more_cols=True)
+    ref_t = d.get("reference_time_us")
+    ref_arr = None if ref is None else _array(ref, f"{where}.reference_trajectory", 3, more_cols=True,
+                                              min_rows=NUM_STATES if ref_t is None else 2)
+    if ref_t is not None:
+        ref_t = _reference_times(ref_t, ref_arr, f"{where}.reference_time_us")
     agent = d.get("agent_trajectory")
     agent_arr = None if agent is None else _array(agent, f"{where}.agent_trajectory", 3)
     interval = _num(d.get("agent_interval_s", 0.5), f"{where}.agent_interval_s")
@@ -281,7 +307,8 @@ def scene_from_dict(d: Any, where: str = "scene") -> ScoringScene:
     meta = d.get("meta") or {}
     return ScoringScene(
         token=token, polygons=tuple(polygons), route_lane_ids=tuple(route), centerline=centerline, ego=ego,
-        tracks=tracks, reference_trajectory=ref_arr, agent_trajectory=agent_arr, agent_interval_s=interval,
+        tracks=tracks, reference_trajectory=ref_arr, reference_time_us=ref_t, agent_trajectory=agent_arr,
+        agent_interval_s=interval,
         expert_trajectory=expert_arr, expert_interval_s=expert_interval, speed_limit_mps=speed_v, meta=dict(meta) if isinstance(meta, Mapping) else {},
     )
 
@@ -294,20 +321,21 @@ def _pack_scene(s: ScoringScene) -> tuple:
     polys = ([p.id for p in s.polygons], [p.layer for p in s.polygons], coords, ring_len, poly_rings)
     t = s.tracks
     tracks = ([x.token for x in t], [x.type for x in t], np.array([(x.length, x.width, x.height) for x in t]),
-              np.stack([x.states for x in t]) if t else np.zeros((0, NUM_OBSERVATION_FRAMES, 5)))
+              np.stack([x.states for x in t]) if t else np.zeros((0, NUM_OBSERVATION_FRAMES, 5)),
+              {i: x.sizes for i, x in enumerate(t) if x.sizes is not None})
     rest = {k: getattr(s, k) for k in ("token", "route_lane_ids", "centerline", "ego", "reference_trajectory",
-                                       "agent_trajectory", "agent_interval_s", "expert_trajectory",
-                                       "expert_interval_s", "speed_limit_mps", "meta")}
+                                       "reference_time_us", "agent_trajectory", "agent_interval_s",
+                                       "expert_trajectory", "expert_interval_s", "speed_limit_mps", "meta")}
     return polys, tracks, rest
 
 
 def _unpack_scene(packed: tuple) -> ScoringScene:
-    (ids, layers, coords, ring_len, poly_rings), (tokens, types, dims, states), rest = packed
+    (ids, layers, coords, ring_len, poly_rings), (tokens, types, dims, states, sizes), rest = packed
     rings = np.split(coords, np.cumsum(ring_len)[:-1]) if len(ring_len) else []
     polygons, k = [], 0
     for pid, layer, n in zip(ids, layers, poly_rings.tolist()):
         polygons.append(MapPolygon(pid, layer, rings[k], tuple(rings[k + 1:k + n])))
         k += n
-    tracks = tuple(Track(tok, typ, float(d[0]), float(d[1]), float(d[2]), st)
-                   for tok, typ, d, st in zip(tokens, types, dims, states))
+    tracks = tuple(Track(tok, typ, float(d[0]), float(d[1]), float(d[2]), st, sizes.get(i))
+                   for i, (tok, typ, d, st) in enumerate(zip(tokens, types, dims, states)))
     return ScoringScene(polygons=tuple(polygons), tracks=tracks, **rest)

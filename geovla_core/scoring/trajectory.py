@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .constants import DT, NUM_POSES, REAR_AXLE_TO_CENTER
+from .errors import SceneFormatError
 
 # proposal state layout (navsim StateIndex)
 X, Y, HEADING, VX, VY, AX, AY, STEER, STEER_RATE, ANG_VEL, ANG_ACC = range(11)
@@ -108,11 +109,18 @@ def agent_proposal_states(ego, poses: np.ndarray, interval_s: float) -> np.ndarr
     return interpolate_states(times, linear, headings, ego.time_us)
 
 
-def reference_proposal_states(ego, reference: np.ndarray) -> np.ndarray:
-    """A world-frame reference (41 or more states at t0 + k * 0.1 s, e.g. PDM-Closed's 51) -> proposal states."""
+def reference_proposal_states(ego, reference: np.ndarray, times_us: np.ndarray | None = None) -> np.ndarray:
+    """A world-frame reference (states at t0 + k * 0.1 s, e.g. PDM-Closed's 51, or at ``times_us``) -> proposal
+    states, sampled as NAVSIM's ``get_trajectory_as_array`` samples the stored trajectory."""
     reference = np.asarray(reference, dtype=np.float64)
     n = len(reference)
-    times = ego.time_us + np.arange(n, dtype=np.int64) * int(DT * 1e6)
+    if times_us is None:
+        times = ego.time_us + np.arange(n, dtype=np.int64) * int(DT * 1e6)
+    else:
+        times = np.asarray(times_us, dtype=np.int64)
+        if times.shape != (n,) or n < 2 or (np.diff(times) <= 0).any():
+            raise SceneFormatError(f"reference_time_us: expected {n} increasing times (one per reference state), "
+                             f"got shape {times.shape}")
     x, y = rear_axle_roundtrip(reference[:, 0], reference[:, 1], reference[:, 2])
     linear = np.zeros((n, 7))
     linear[:, 0], linear[:, 1] = x, y
@@ -200,11 +208,16 @@ def agent_proposal_states_many(egos, poses: list[np.ndarray], intervals: list[fl
     return out
 
 
-def reference_proposal_states_many(egos, references: list[np.ndarray]) -> list[np.ndarray]:
-    """:func:`reference_proposal_states` of many scenes (grouped by the references' shape)."""
+def reference_proposal_states_many(egos, references: list[np.ndarray],
+                                   times_us: list[np.ndarray | None] | None = None) -> list[np.ndarray]:
+    """:func:`reference_proposal_states` of many scenes (grouped by the references' shape; a reference with its own
+    times, rare, goes alone)."""
     out: list[np.ndarray | None] = [None] * len(references)
     groups: dict[tuple[int, ...], list[int]] = {}
     for i, r in enumerate(references):
+        if times_us is not None and times_us[i] is not None:
+            out[i] = reference_proposal_states(egos[i], r, times_us[i])
+            continue
         groups.setdefault(np.shape(r), []).append(i)
     t0 = np.array([g.time_us for g in egos], dtype=np.int64)
     for shape, idx in groups.items():

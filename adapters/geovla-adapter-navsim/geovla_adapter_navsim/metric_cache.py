@@ -98,10 +98,11 @@ class MetricCacheScene:
             interiors = tuple(shapely.get_coordinates(r) for r in geom.interiors)
             polygons.append(MapPolygon(tok, layer, exterior, interiors))
         tracks = [self._track(obj) for obj in self.objects.values()]
+        reference, reference_time_us = self._reference_states()
         return ScoringScene(
             token=self.token, polygons=tuple(polygons), route_lane_ids=self.route_lane_ids,
             centerline=self.centerline, ego=self.ego, tracks=tuple(t for t in tracks if t is not None),
-            reference_trajectory=self._reference_states(),
+            reference_trajectory=reference, reference_time_us=reference_time_us,
             meta={"source": "navsim-metric-cache", "log_name": self.log_name, "scenario_type": self.scenario_type,
                   "file": str(self.path)},
         )
@@ -133,31 +134,23 @@ class MetricCacheScene:
         sizes[seen[0]] = (obj.length, obj.width)
         return Track(obj.token, obj.type, obj.length, obj.width, obj.height, states, sizes if varying else None)
 
-    def _reference_states(self) -> np.ndarray:
-        """PDM-Closed's trajectory for the scorer, as NAVSIM's ``pdm_score`` hands it to the simulator.
+    def _reference_states(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """PDM-Closed's trajectory for the scorer, as NAVSIM's ``pdm_score`` hands it to the simulator: every stored
+        state, ``(n, 8)`` rear-axle x, y, heading, vx, vy, ax, ay, steering angle, and their times.
 
         NAVSIM samples the whole ``InterpolatedTrajectory`` (``get_trajectory_as_array``: query times
         ``int((k * 0.1 + t0_s) * 1e6)``, clipped to the trajectory's own first and last time, linear in
-        x, y, velocity, acceleration and steering angle, heading unwrapped and wrapped back). The core does
-        that sampling from states on the 0.1 s grid from t0 (:func:`geovla_core.scoring.trajectory.
-        reference_proposal_states`), so this returns every state on that grid with those columns:
-        ``(n, 8)`` rear-axle x, y, heading, vx, vy, ax, ay, steering angle. PDM-Closed writes its 51
-        states on that grid (exact then); a trajectory off it is first put on it by the same interpolation,
-        held at its first and last state outside its time span as NAVSIM's clipping holds it (where
-        NAVSIM's query times fall 1 us before the grid, up to ~1e-5 m remain: a scoring scene carries
-        reference states on the grid, not their times)."""
-        t = self.trajectory_time_us
+        x, y, velocity, acceleration and steering angle, heading unwrapped and wrapped back); the core does that
+        sampling (:func:`geovla_core.scoring.trajectory.reference_proposal_states`). PDM-Closed writes its 51
+        states on the 0.1 s grid from t0, the core's default: the times are then None. A trajectory stored at
+        other times keeps them (``ScoringScene.reference_time_us``), so the core samples the stored states
+        themselves at NAVSIM's query times, not a grid put between them."""
+        t = np.asarray(self.trajectory_time_us, dtype=np.int64)
         states = np.column_stack([self.trajectory, self.trajectory_velocity, self.trajectory_steering])
-        step = int(round(DT * 1e6))
-        grid = self.ego.time_us + np.arange(max(NUM_STATES, (int(t[-1]) - self.ego.time_us) // step + 1),
-                                            dtype=np.int64) * step
-        if len(t) == len(grid) and np.array_equal(t, grid):
-            return states.copy()
-        query = np.clip(grid, t[0], t[-1])
-        out = np.stack([np.interp(query, t, states[:, k]) for k in range(states.shape[1])], axis=1)
-        heading = np.interp(query, t, np.unwrap(states[:, 2]))
-        out[:, 2] = (heading + np.pi) % (2 * np.pi) - np.pi  # nuplan's principal_value
-        return out
+        grid = self.ego.time_us + np.arange(len(t), dtype=np.int64) * int(round(DT * 1e6))
+        if len(t) >= NUM_STATES and np.array_equal(t, grid):
+            return states.copy(), None
+        return states.copy(), t.copy()
 
 
 # ----------------------------------------------------------------------------------------------- parsing

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -57,5 +58,8 @@ def test_boxes_that_change_size_keep_their_size_per_frame():
     again = scene_from_dict(json.loads(json.dumps(scene.to_dict())))
     back = next(t for t in again.tracks if t.token == token)
     np.testing.assert_array_equal(back.sizes, track.sizes)
+    # and so does its pickled form, as load_metric_cache(workers > 1) and the scorer's workers send it
+    again = pickle.loads(pickle.dumps(scene))  # noqa: S301 - our own object
+    np.testing.assert_array_equal(next(t for t in again.tracks if t.token == token).sizes, track.sizes)
     unchanged = next(t for t in cache.to_scoring_scene().tracks if t.token == token)
     assert unchanged.sizes is None
