@@ -28,7 +28,7 @@ def test_predictions_json_to_submission_and_back_to_navsims_scores(tmp_path: Pat
     ours = {r["token"]: r for r in csv.DictReader(open(out))}
     for ref in csv.DictReader(open(DATA / "scores.csv")):
         if ref["token"] != "average":
-            assert float(ours[ref["token"]]["score"]) == pytest.approx(float(ref["score"]), abs=1e-6)
+            assert float(ours[ref["token"]]["score"]) == pytest.approx(float(ref["score"]), abs=1e-9)
 
 
 def test_submission_errors_are_one_line(tmp_path: Path, capsys):

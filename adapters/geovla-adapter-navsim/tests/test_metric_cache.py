@@ -59,7 +59,9 @@ def test_every_scene_scored_through_the_cli_equals_navsims_scores(tmp_path: Path
         for ours_key, navsim_key in METRICS.items():
             diff = abs(float(ours[token][ours_key]) - float(ref[navsim_key]))
             worst[ours_key] = max(worst[ours_key], diff)
-            assert diff <= 1e-6, (token, ours_key, ours[token][ours_key], ref[navsim_key])
+            # measured: 12 of 420 values off, max 8.2e-15 (EP); 1e-9 leaves room for another CPU's libm and still
+            # catches a sampling error like the 9.4e-8 off-grid one (docs/experiments/2026-12-24-navsim-precision.md)
+            assert diff <= 1e-9, (token, ours_key, ours[token][ours_key], ref[navsim_key])
     # the reported mean is NAVSIM's "average" row
     average = next(row for row in csv.DictReader(open(SCORES)) if row["token"] == "average")
     assert "44.0" in r.stdout and abs(float(average["score"]) - 0.44014798694634677) < 1e-12

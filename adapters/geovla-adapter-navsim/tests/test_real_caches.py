@@ -12,6 +12,7 @@ import pytest
 from geovla_adapter_navsim.metric_cache import iter_metric_cache
 from geovla_core import Trajectory
 from geovla_core.scoring import PDMScorer
+from geovla_core.scoring.cache import scene_fingerprint
 
 REAL = Path(__file__).resolve().parent / "data" / "real-caches"
 METRICS = {"nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ttc": "time_to_collision_within_bound",
@@ -41,7 +42,8 @@ def test_real_caches_score_like_navsim(name: str, n: int):
     for s in result.scenes:
         assert s.valid, s.reason
         for ours, theirs in METRICS.items():
-            assert getattr(s, ours) == pytest.approx(float(navsim[s.token][theirs]), abs=1e-6), (s.token, ours)
+            # measured: max 1.1e-16 (5 values one ULP off on navsim-raw-b); 1e-9 as in test_metric_cache
+            assert getattr(s, ours) == pytest.approx(float(navsim[s.token][theirs]), abs=1e-9), (s.token, ours)
 
 
 def test_reading_in_worker_processes_gives_the_same_scenes():
@@ -52,5 +54,6 @@ def test_reading_in_worker_processes_gives_the_same_scenes():
     assert [s.token for s in one] == [s.token for s in two] and len(one) == 20
     for a, b in zip(one, two):
         assert a.ego == b.ego and np.array_equal(a.reference_trajectory, b.reference_trajectory)
+        assert scene_fingerprint(a) == scene_fingerprint(b)  # every scoring input (track sizes, reference times)
         assert [t.token for t in a.tracks] == [t.token for t in b.tracks]
         assert all(np.array_equal(x.states, y.states, equal_nan=True) for x, y in zip(a.tracks, b.tracks))
