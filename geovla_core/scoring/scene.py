@@ -7,10 +7,13 @@ The on-disk form is the fixture format ``navsim-ref-scene/1`` (see
 * ``route_lane_ids``: on-route lane and lane-connector ids; ``centerline``: ``[x, y, heading]`` rows;
 * ``ego``: the initial state at the rear axle (``x, y, heading`` world frame, ``vx, vy, ax, ay`` in the
   ego body frame, ``time_us``; optional steering angle/rate, angular velocity/acceleration);
-* ``tracks``: ``{track_token, type, length, width, height?, states}`` with 51 states ``[x, y, heading,
-  vx, vy]`` of the box centre (world-frame velocity) at 0.0 ... 5.0 s, ``null`` where absent;
+* ``tracks``: ``{track_token, type, length, width, height?, states, sizes?}`` with 51 states ``[x, y, heading,
+  vx, vy]`` of the box centre (world-frame velocity) at 0.0 ... 5.0 s, ``null`` where absent; ``sizes``
+  (optional): 51 ``[length, width]`` (``null`` where absent) for a box whose size changes over the frames;
 * ``reference_trajectory`` (optional): 41 rear-axle states ``[x, y, heading, ...]`` at t0 + k * 0.1 s,
-  PDM-Closed's output (its 51 states may be given); without it the built-in PDM-Closed plans one;
+  PDM-Closed's output (its 51 states may be given; further columns, when given: ``vx, vy, ax, ay`` in the ego
+  body frame and the tire steering angle, which NAVSIM interpolates with the poses); without it the built-in
+  PDM-Closed plans one;
 * ``reference_time_us`` (optional): the reference states' own times, one increasing integer microsecond time per
   state (2 or more states then), for a stored trajectory off that grid: the scorer samples those states at
   NAVSIM's query times, as NAVSIM samples a metric cache's trajectory;
