@@ -353,9 +353,12 @@ def read_metric_cache(path: str | Path, token: str | None = None, log_name: str 
 
 
 def cache_files(cache_dir: str | Path) -> list[tuple[str, Path]]:
-    """``(token, file)`` of every cache file, as NAVSIM's ``MetricCacheLoader`` finds them: the rows of the
-    first CSV in ``metadata/`` (header skipped), resolved against the cache folder's parent when relative
-    (NAVSIM records the path it was given); without metadata, the ``*/*/*/metric_cache.pkl`` files."""
+    """``(token, file)`` of every cache file, as NAVSIM's ``MetricCacheLoader`` finds them: the rows of the CSVs in
+    ``metadata/`` (header skipped), resolved against the cache folder's parent when relative (NAVSIM records the path
+    it was given); without metadata, the ``*/*/*/metric_cache.pkl`` files. A cache written by several nodes has one
+    CSV per node (``..._metadata_node_<rank>.csv``): all are read, in name order (NAVSIM's loader reads only the first
+    its directory listing returns, silently dropping the other nodes' scenes). A token listed twice is an error naming
+    both places, unless two CSVs list the same file for it."""
     cache_dir = Path(cache_dir)
     if not cache_dir.is_dir():
         raise MetricCacheError(f"{cache_dir}: no such metric-cache folder")
@@ -366,23 +369,29 @@ def cache_files(cache_dir: str | Path) -> list[tuple[str, Path]]:
             raise MetricCacheError(f"{cache_dir}: no metadata/*.csv and no <log>/<scenario_type>/<token>/{CACHE_FILE}")
         return [(f.parent.name, f) for f in found]
     out: list[tuple[str, Path]] = []
-    seen: dict[str, int] = {}
-    with open(csvs[0], newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    for n, row in enumerate(rows[1:], 2):
-        if not row or not row[0].strip():
-            continue
-        where = f"{csvs[0]}:{n}"
-        rel = Path(row[0].strip())
-        if len(rel.parts) < 2:
-            raise MetricCacheError(f"{where}: {row[0]!r} is not a <...>/<token>/{CACHE_FILE} path")
-        token = rel.parts[-2]
-        if token in seen:
-            raise MetricCacheError(f"{where}: token {token!r} listed twice (first at line {seen[token]})")
-        seen[token] = n
-        out.append((token, _resolve(rel, cache_dir, where)))
+    seen: dict[str, tuple[Path, int, Path]] = {}
+    for csv_file in csvs:
+        with open(csv_file, newline="", encoding="utf-8") as f:
+            rows = list(csv.reader(f))
+        for n, row in enumerate(rows[1:], 2):
+            if not row or not row[0].strip():
+                continue
+            where = f"{csv_file}:{n}"
+            rel = Path(row[0].strip())
+            if len(rel.parts) < 2:
+                raise MetricCacheError(f"{where}: {row[0]!r} is not a <...>/<token>/{CACHE_FILE} path")
+            token = rel.parts[-2]
+            path = _resolve(rel, cache_dir, where)
+            if token in seen:
+                first_file, first_line, first_path = seen[token]
+                if first_file != csv_file and first_path == path:
+                    continue  # nodes that each cached the same scene list the same file
+                first = f"line {first_line}" if first_file == csv_file else f"{first_file}:{first_line}"
+                raise MetricCacheError(f"{where}: token {token!r} listed twice (first at {first})")
+            seen[token] = (csv_file, n, path)
+            out.append((token, path))
     if not out:
-        raise MetricCacheError(f"{csvs[0]}: lists no cache files")
+        raise MetricCacheError(f"{cache_dir / 'metadata'}: its CSVs list no cache files")
     return out
 
 

@@ -133,6 +133,30 @@ def test_a_row_naming_a_missing_file_is_an_error_with_the_line(cache_copy: Path)
         cache_files(cache_copy)
 
 
+def test_a_cache_written_by_several_nodes_lists_every_nodes_scenes(cache_copy: Path):
+    """NAVSIM's caching writes one metadata CSV per node (NODE_RANK); its loader reads only one of them."""
+    single = cache_files(cache_copy)
+    node0 = cache_copy / "metadata" / "metric_cache_metadata_node_0.csv"
+    header, *rows = node0.read_text().splitlines()
+    node0.write_text("\n".join([header, *rows[:25]]) + "\n")
+    node1 = cache_copy / "metadata" / "metric_cache_metadata_node_1.csv"
+    node1.write_text("\n".join([header, *rows[25:]]) + "\n")
+    assert cache_files(cache_copy) == single  # all 60, in the same order
+    # nodes that each cached the same scenes list the same files: read once
+    node1.write_text("\n".join([header, *rows[20:]]) + "\n")
+    assert cache_files(cache_copy) == single
+    # the same token for another file is ambiguous: an error naming both places
+    token = Path(rows[10]).parent.name  # node 0's line 12
+    other = cache_copy / "another-log" / "unknown" / token / "metric_cache.pkl"
+    other.parent.mkdir(parents=True)
+    other.write_bytes((cache_copy.parent / rows[10]).read_bytes())
+    moved = f"metric_cache/another-log/unknown/{token}/metric_cache.pkl"
+    node1.write_text("\n".join([header, moved, *rows[25:]]) + "\n")
+    with pytest.raises(MetricCacheError, match=rf"node_1\.csv:2: token '{token}' listed twice \(first at "
+                                               rf"\S*node_0\.csv:12\)$"):
+        cache_files(cache_copy)
+
+
 class _Evil:
     def __reduce__(self):
         return (os.system, ("echo pwned",))
