@@ -1,9 +1,9 @@
 """NAVSIM v1.1 metric caches read without nuplan-devkit or navsim, into geovla types.
 
 A metric cache is a folder ``<cache>/<log_name>/<scenario_type>/<token>/metric_cache.pkl`` (each file an
-xz-compressed pickle of NAVSIM's ``MetricCache``) plus ``<cache>/metadata/*.csv`` listing the files (NAVSIM's
-``MetricCacheLoader`` reads the first CSV in ``metadata/`` and takes the token as a row's second-last path
-component). Files are read through :func:`geovla_core.io.safe_load` with exactly the globals NAVSIM writes
+xz-compressed pickle of NAVSIM's ``MetricCache``) plus ``<cache>/metadata/*.csv`` listing the files, one CSV per
+caching node (NAVSIM's ``MetricCacheLoader`` reads only the first CSV in ``metadata/``, :func:`cache_files` all of
+them; the token is a row's second-last path component). Files are read through :func:`geovla_core.io.safe_load` with exactly the globals NAVSIM writes
 (:mod:`.allowlist`), then converted:
 
 * :func:`read_metric_cache` -> :class:`MetricCacheScene`: every field of the ``MetricCache`` as arrays and
