@@ -160,11 +160,18 @@ def _exit_code(proc, deadline: float) -> int | None:
             return proc.exitcode
 
 
-def _dead_workers(pools: Sequence[ProcessPoolExecutor], wait_s: float = 2.0) -> str:
-    """Which worker processes ended and how; the pool itself ends the others with SIGTERM."""
+def _dead_workers(pools: Sequence[ProcessPoolExecutor], wait_s: float = 30.0) -> str:
+    """Which worker processes of the broken pools ended and how; the pool itself ends the others with SIGTERM.
+
+    Only a broken pool's processes are waited for (all of them are ending; a healthy pool's workers, with
+    ``affinity``, are alive and would only run out the wait). The wait is long because a dead process's exit
+    code is there at once, but on a loaded machine the pool's thread that won the ``waitpid`` race may be
+    descheduled for seconds before it stores the code (see ``_exit_code``)."""
     deadline = time.monotonic() + wait_s
     deaths = []
     for pool in pools:
+        if not getattr(pool, "_broken", False):
+            continue
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
             code = _exit_code(proc, deadline)
             if code is None or code == 0 or code == -signal.SIGTERM:

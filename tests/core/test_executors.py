@@ -89,8 +89,9 @@ class _LateExitCode:
 
 
 class _PoolOf:
-    def __init__(self, *procs):
+    def __init__(self, *procs, broken=True):
         self._processes = {p.pid: p for p in procs}
+        self._broken = "A child process terminated abruptly" if broken else False
 
 
 def test_an_exit_code_read_late_still_names_the_pid_and_signal():
@@ -100,6 +101,37 @@ def test_an_exit_code_read_late_still_names_the_pid_and_signal():
     assert _dead_workers([_PoolOf(proc)]) == (
         "local worker process 4242 was killed by SIGKILL (out of memory, or killed from outside)")
     assert proc.joins == 3
+
+
+def test_an_exit_code_stored_seconds_late_on_a_loaded_machine_still_names_the_pid(monkeypatch):
+    """The pool's thread that reaped the worker stores its exit code only after 10 s (descheduled on a busy
+    machine): still read, on a virtual clock that the joins advance, so nothing sleeps here."""
+    import types
+
+    import geovla_core.executors as executors
+
+    clock = [0.0]
+    monkeypatch.setattr(executors, "time", types.SimpleNamespace(monotonic=lambda: clock[0]))
+
+    class Starved(_LateExitCode):
+        def join(self, timeout=None):
+            clock[0] += timeout or 0.0
+
+        @property
+        def exitcode(self):
+            return -signal.SIGKILL if clock[0] >= 10.0 else None
+
+    assert executors._dead_workers([_PoolOf(Starved())]) == (
+        "local worker process 4242 was killed by SIGKILL (out of memory, or killed from outside)")
+
+
+def test_a_healthy_pools_live_workers_are_not_waited_for():
+    from geovla_core.executors import _dead_workers
+
+    dead, alive = _LateExitCode(), _LateExitCode()
+    alive.pid = 4343
+    assert _dead_workers([_PoolOf(dead), _PoolOf(alive, broken=False)]).startswith("local worker process 4242 ")
+    assert alive.joins == 0  # with affinity, the other pools' workers are alive: waiting on them ran out the wait
 
 
 def test_a_worker_killed_while_tasks_are_queued_is_one_executor_error(monkeypatch):
