@@ -23,8 +23,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="comma-separated registered generator names (default: all of --kind)")
     b.add_argument("--limit-scenes", type=int, default=None, help="use only the first N scenes")
     b.add_argument("--overwrite", action="store_true", help="replace an existing Geo-QA dataset in --out")
-    b.add_argument("--workers", type=int, default=1,
-                   help="worker processes for the per-scene work (the dataset does not depend on it)")
+    b.add_argument("--workers", type=_workers, default="auto",
+                   help="worker processes for the per-scene work: a number, or auto (default: one per CPU, at most "
+                        "one per 256 scenes; the dataset does not depend on it)")
     b.add_argument("--executor", choices=("local", "ray"), default="local",
                    help='run the per-scene work on local processes (default) or a Ray cluster (pip install '
                         '"geovla-core[ray]"; RAY_ADDRESS picks the cluster, else a local instance); the dataset '
@@ -44,6 +45,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     q.set_defaults(func=run_probe)
 
 
+def _workers(value: str) -> int | str:
+    if value == "auto":
+        return value
+    try:
+        return int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'auto', got {value!r}") from None
+
+
 def run_build(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -55,7 +65,7 @@ def run_build(args: argparse.Namespace) -> int:
 
     if args.n <= 0:
         raise ConfigError(f"--n must be positive, got {args.n}")
-    if args.workers < 1:
+    if args.workers != "auto" and args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
     prepare_target(Path(args.out), overwrite=args.overwrite, owned=OWNED, what="Geo-QA dataset")  # fail fast
     split = None if args.split == "all" else args.split
@@ -64,7 +74,9 @@ def run_build(args: argparse.Namespace) -> int:
                                       kind=args.kind, seed=args.seed, generators=names, executor=args.executor,
                                       workers=args.workers, progress=tqdm, overwrite=args.overwrite)
     counts = ", ".join(f"{c} {k}" for c, k in result.counts.items())
-    print(f"wrote {sum(result.counts.values())} {args.kind} Geo-QA records ({counts}) and {result.images} images to {result.out}")
+    on = f" ({result.workers} workers)" if result.workers > 1 else ""
+    print(f"wrote {sum(result.counts.values())} {args.kind} Geo-QA records ({counts}) and {result.images} images to "
+          f"{result.out}{on}")
     return 0
 
 

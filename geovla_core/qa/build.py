@@ -11,6 +11,7 @@ The directory is built in a temporary sibling and renamed into place at the end
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -21,7 +22,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from ..atomic import AtomicDir, prepare_target
-from ..errors import DatasetError, GeovlaError
+from ..errors import ConfigError, DatasetError, GeovlaError
 from .categories import ID_PREFIX, builtin_categories
 from .records import IMAGE_DIR, RECORDS_FILE, QARecord, read_records, write_records
 from .sampling import Sample, draw_samples
@@ -30,12 +31,38 @@ from .scan import (JPEG_QUALITY, SceneFacts, ScanTask, encode_chunk, encode_jpeg
 from .scene import QAScene
 
 __all__ = ["BuildResult", "select_generators", "build_records", "iter_records", "build_dataset", "build_from_scene_dataset",
-           "JPEG_QUALITY"]
+           "auto_workers", "JPEG_QUALITY"]
 
 SCAN_CHUNK = 128  # scenes per executor task: large enough that a task's overhead is noise
 IMAGE_CHUNK = 256
 BUILD_INFO = "build_info.json"
 OWNED = (RECORDS_FILE, IMAGE_DIR, BUILD_INFO)  # what marks a directory as a Geo-QA dataset of ours
+# workers="auto" starts a worker per this many scenes at most: below it, a worker's start (fork, loading its
+# maps) costs about what it saves (docs/experiments/2026-12-24-perf.md)
+SCENES_PER_WORKER = 256
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the platform has one)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def auto_workers(n_scenes: int, cpus: int | None = None) -> int:
+    """The worker count of ``workers="auto"`` for a build over ``n_scenes`` scenes: one per available CPU,
+    at most one per :data:`SCENES_PER_WORKER` scenes, at least one (a tiny build runs in this process)."""
+    cpus = available_cpus() if cpus is None else int(cpus)
+    return max(1, min(cpus, int(n_scenes) // SCENES_PER_WORKER))
+
+
+def _resolve_workers(workers: int | str, n_scenes: int) -> int:
+    if workers == "auto":
+        return auto_workers(n_scenes)
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"workers must be a positive integer or 'auto', got {workers!r}")
+    return workers
 
 
 @dataclass(frozen=True)
@@ -46,6 +73,7 @@ class BuildResult:
     out: Path
     counts: dict[str, int]
     images: int
+    workers: int = 1  # worker processes the per-scene work ran on (the output does not depend on it)
 
     @cached_property
     def records(self) -> list[QARecord]:
@@ -112,13 +140,14 @@ def build_from_scene_dataset(
     seed: int = 0,
     generators: Sequence[str] | None = None,
     executor: str = "local",
-    workers: int = 1,
+    workers: int | str = 1,
     progress: Callable[..., Any] | None = None,
     overwrite: bool = False,
 ) -> BuildResult:
     """:func:`build_dataset` over the scenes of a planning-scene dataset directory, byte for byte, with
     the per-scene work (map queries, JPEG encoding) on an executor (:mod:`geovla_core.executors`):
-    ``local`` with ``workers`` processes, or ``ray``. Memory holds each scene's facts, not the scenes."""
+    ``local`` with ``workers`` processes (``"auto"``: :func:`auto_workers` of the scenes used), or ``ray``.
+    Memory holds each scene's facts, not the scenes."""
     from ..executors import get_executor
     from ..scenes.dataset import SceneDataset
     from .scan import load_qa_scene
@@ -131,6 +160,7 @@ def build_from_scene_dataset(
     total = len(ds) if limit is None else min(int(limit), len(ds))
     if total <= 0:
         raise DatasetError(f"{scenes_dir}: no scenes" + (f" in split {split!r}" if split else ""))
+    workers = _resolve_workers(workers, total)
     names = tuple(generators) if generators else None
     step = max(1, min(SCAN_CHUNK, math.ceil(total / (4 * max(1, workers)))))
     maps = [str(r.get("map", "")) for r in ds.summaries[:total]]
@@ -160,8 +190,9 @@ def build_from_scene_dataset(
 
         samples = _draw(facts, groups, n, seed, progress, resolve=resolve)
         pool = None if executor == "local" and workers <= 1 else ex
-        return _finish(out, overwrite, samples, groups, kind, progress, pool,
-                       {"kind": kind, "seed": seed, "n": n, "scenes": total})
+        result = _finish(out, overwrite, samples, groups, kind, progress, pool,
+                         {"kind": kind, "seed": seed, "n": n, "scenes": total})
+        return dataclasses.replace(result, workers=workers)
 
 
 def _unwrap(results: Iterable[Any]) -> Iterator[Any]:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from geovla_core.errors import DatasetError
+from geovla_core.errors import ConfigError, DatasetError
 from geovla_core.qa.build import build_dataset, build_from_scene_dataset
 from geovla_core.qa.sources import scenes_from_dataset
 
@@ -153,3 +153,32 @@ def test_the_cli_runs_on_workers(scene_dir, tmp_path, capsys):
     assert _tree(tmp_path / "a") == _tree(tmp_path / "b")
     assert main([*args, "--out", str(tmp_path / "c"), "--workers", "0"]) == 1
     assert "--workers must be >= 1" in capsys.readouterr().err
+
+
+def test_auto_workers_follow_the_cpus_and_the_build_size():
+    from geovla_core.qa.build import SCENES_PER_WORKER, auto_workers
+
+    assert auto_workers(0, cpus=8) == auto_workers(SCENES_PER_WORKER - 1, cpus=8) == 1  # tiny: in process
+    assert auto_workers(2 * SCENES_PER_WORKER, cpus=8) == 2
+    assert auto_workers(100 * SCENES_PER_WORKER, cpus=8) == 8
+    assert auto_workers(100 * SCENES_PER_WORKER, cpus=1) == 1
+
+
+def test_the_cli_default_runs_on_automatic_workers_with_the_same_bytes(scene_dir, tmp_path, capsys, monkeypatch):
+    import geovla_core.qa.build as build
+    from geovla_core.cli.main import main
+
+    args = ["qa", "build", "--scenes", str(scene_dir), "--n", "30", "--seed", "6"]
+    assert main([*args, "--out", str(tmp_path / "one"), "--workers", "1"]) == 0
+    assert "workers)" not in capsys.readouterr().out
+    monkeypatch.setattr(build, "SCENES_PER_WORKER", 10)  # the 40 fixture scenes: auto picks 2 of 2 CPUs
+    monkeypatch.setattr(build, "available_cpus", lambda: 2)
+    assert main([*args, "--out", str(tmp_path / "auto")]) == 0
+    assert "(2 workers)" in capsys.readouterr().out
+    assert _tree(tmp_path / "auto") == _tree(tmp_path / "one")
+    with pytest.raises(SystemExit) as exit_:  # argparse: the usage and one line
+        main([*args, "--out", str(tmp_path / "x"), "--workers", "many"])
+    assert exit_.value.code == 2
+    assert "expected a number or 'auto', got 'many'" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match="positive integer or 'auto'"):
+        build.build_from_scene_dataset(scene_dir, tmp_path / "y", 10, workers="all")
