@@ -19,8 +19,10 @@ Printed:
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib.util
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -111,6 +113,29 @@ def run_inproc(scenes, preds) -> float:
     return 1e3 * (time.process_time() - c) / len(scenes)
 
 
+def run_child(jobs) -> tuple[float, float, int]:
+    """One chunk scored in a freshly forked child of this (warmed) process, as a fresh worker scores it:
+    ``(user CPU s, system CPU s, minor page faults)`` of the chunk in the child."""
+    from geovla_core.scoring.pdms import score_chunk
+
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - the child
+        try:
+            gc.freeze()  # as the local executor's worker start does
+            a = resource.getrusage(resource.RUSAGE_SELF)
+            score_chunk(jobs, memo={})
+            b = resource.getrusage(resource.RUSAGE_SELF)
+            os.write(w, f"{b.ru_utime - a.ru_utime} {b.ru_stime - a.ru_stime} {b.ru_minflt - a.ru_minflt}".encode())
+        finally:
+            os._exit(0)
+    os.close(w)
+    os.waitpid(pid, 0)
+    u, s, f = os.read(r, 200).split()
+    os.close(r)
+    return float(u), float(s), int(f)
+
+
 def run_fresh(scenes, preds, workers: int) -> tuple[float, float]:
     from geovla_core.scoring import PDMScorer
 
@@ -126,6 +151,8 @@ def main() -> None:
     ap.add_argument("--check", type=int, default=300, help="cold scenes compared bit for bit (0: skip)")
     ap.add_argument("--inproc", type=int, default=240, help="cold scenes of the in-process runs (0: skip)")
     ap.add_argument("--cold", type=int, default=120, help="cold scenes of the fresh-workers runs (0: skip)")
+    ap.add_argument("--child", type=int, default=60,
+                    help="cold scenes of the forked-child runs (a fresh worker's share of --cold; 0: skip)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
@@ -148,20 +175,40 @@ def main() -> None:
     print("identical, fixtures cold: %d/%d" % identical(swap, fx_scenes, fx_preds))
     if args.check:
         print("identical, %d distinct cold scenes: %d/%d" % ((args.check,) + identical(swap, *bench_pdms.load(args.check, True))))
-    results = {True: {"inproc": [], "fresh": []}, False: {"inproc": [], "fresh": []}}
+    results = {True: {"inproc": [], "fresh": [], "child": []}, False: {"inproc": [], "fresh": [], "child": []}}
     inproc = bench_pdms.load(args.inproc, True) if args.inproc else None
     cold = bench_pdms.load(args.cold, True) if args.cold else None
+    child = None
+    if args.child:
+        from geovla_core.scoring.pdms import _Job
+
+        scenes, preds = bench_pdms.load(args.child, True)
+        child = [_Job(s, preds[s.token]) for s in scenes]
     for _ in range(args.repeat):
         for old in (True, False):
             swap.use(old)
             if inproc:
                 results[old]["inproc"].append(run_inproc(*inproc))
+            if child:
+                run_inproc(*bench_pdms.load(args.child, True))  # this process warmed by the same code first
+                results[old]["child"].append(run_child(child))
             if cold:
                 results[old]["fresh"].append(run_fresh(*cold, args.workers))
     swap.use(False)
     if inproc:
         a, b = min(results[True]["inproc"]), min(results[False]["inproc"])
         print(f"in process, {args.inproc} cold scenes, CPU ms/scene (min of {args.repeat}): A {a:.3f}  B {b:.3f}  "
+              f"A/B {a / b:.3f}")
+    if child:
+        for i, what in ((0, "user s"), (1, "system s"), (2, "minor faults")):
+            a = min(r[i] for r in results[True]["child"])
+            b = min(r[i] for r in results[False]["child"])
+            print(f"forked child, {args.child} cold scenes, {what} (min of {args.repeat}): A {a:.3f}  B {b:.3f}  "
+                  f"A/B {a / b:.3f}" if i < 2 else f"forked child, {args.child} cold scenes, {what} (min of "
+                  f"{args.repeat}): A {a}  B {b}  A/B {a / b:.3f}")
+        a = min(r[0] + r[1] for r in results[True]["child"])
+        b = min(r[0] + r[1] for r in results[False]["child"])
+        print(f"forked child, {args.child} cold scenes, user + system s (min of {args.repeat}): A {a:.3f}  B {b:.3f}  "
               f"A/B {a / b:.3f}")
     if cold:
         for i, what in ((0, "wall scenes/s"), (1, "scenes/CPU-s")):
