@@ -8,15 +8,18 @@ JPEG images written (``build``).
 
     python benchmarks/bench_qa.py [--n 1000] [--scenes-per-map 60] [--scenes DIR]
     python benchmarks/bench_qa.py --probe QA_DIR   # probe sanity: own answers vs shuffled answers
-    python benchmarks/bench_qa.py --cli [--scenes DIR] [--baseline-rev REV] [--scale 1,2,5]
+    python benchmarks/bench_qa.py --cli [--scenes DIR] [--baseline-rev REV] [--scale 1,2,5] [--frames 100000]
 
 ``--cli`` times ``geovla qa build --n 3000`` (each run a fresh interpreter, CPU = user + sys of the
 process and its workers) against the previous implementation (``--baseline-rev``, exported with
 ``git archive`` and run the same way from its own ``PYTHONPATH``), checks the outputs are byte-identical,
 and then measures scaled builds: the scene dataset tiled ``k`` times under new tokens (same scenes, so
 the same work per frame; n = 1.5 samples per frame), per-frame CPU, peak memory, and the 100,000-frame
-figure extrapolated linearly from the largest measured run. Without ``--scenes`` it first builds 2,000
-scenes with ``geovla scenes build`` (not timed).
+figure extrapolated linearly from the largest measured run; ``--frames 100000`` measures that size instead
+(the dataset tiled as often as needed, then cut to exactly that many frames; the same scenes repeated, so the
+same work per frame as real distinct frames of these maps). The 3,000-sample table has a row for the CLI's
+default (``--workers auto``). Without ``--scenes`` it first builds 2,000 scenes with ``geovla scenes build``
+(not timed).
 """
 
 from __future__ import annotations
@@ -166,6 +169,28 @@ def tile_scenes(src: Path, dest: Path, k: int) -> int:
     return len(summaries)
 
 
+def frames_build(args, scenes: Path, work: Path) -> None:
+    """One navtrain-scale build: ``--frames`` frames (the scene dataset tiled under new tokens as often as
+    needed, then cut with ``--limit-scenes``), n = 1.5 x frames, the CLI's default workers."""
+    base = json.loads((scenes / "manifest.json").read_text())["num_scenes"]
+    k = -(-args.frames // base)
+    tiled = work / "frames"
+    t = time.perf_counter()
+    tile_scenes(scenes, tiled, k)
+    print(f"\nnavtrain-scale build: {scenes.name} ({base} frames) tiled {k} times under new tokens in "
+          f"{time.perf_counter() - t:.0f} s (not timed), --limit-scenes {args.frames}, default workers", flush=True)
+    m = str(int(1.5 * args.frames))
+    out = work / "qa-frames"
+    res = run_cli(["qa", "build", "--scenes", str(tiled), "--out", str(out), "--n", m,
+                   "--limit-scenes", str(args.frames)])
+    lines = sum(1 for _ in open(out / "geo_qa.jsonl", encoding="utf-8"))
+    shutil.rmtree(out)
+    shutil.rmtree(tiled)
+    print(f"{'frames':>8}{'n':>8}{'records':>9}{'wall s':>9}{'CPU s':>9}{'CPU ms/frame':>14}{'peak MB':>9}")
+    print(f"{args.frames:8d}{m:>8}{lines:9d}{res['wall']:9.1f}{res['cpu']:9.1f}{1e3 * res['cpu'] / args.frames:14.3f}"
+          f"{res['rss']:9.0f}")
+
+
 def cli_bench(args) -> None:
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}, {os.cpu_count()} CPUs")
     work = Path(tempfile.mkdtemp(prefix="bench_qa_"))
@@ -186,6 +211,7 @@ def cli_bench(args) -> None:
             rows.append((f"baseline {args.baseline_rev}", [], str(base)))
         for w in (1, 2):
             rows.append((f"this tree, --workers {w}", ["--workers", str(w)], None))
+        rows.append(("this tree, default (auto workers)", [], None))
         ref_digest, ref = None, None
         for label, extra, pypath in rows:
             best = None
@@ -235,6 +261,8 @@ def cli_bench(args) -> None:
                       f"{r1['wall'] + slope_wall * (100_000 - f1):.0f} s "
                       f"({(r1['wall'] + slope_wall * (100_000 - f1)) / 60:.1f} min), peak memory "
                       f"{r1['rss'] + slope_mb * (100_000 - f1):.0f} MB ({1e3 * slope_mb:.1f} kB per frame)")
+        if args.frames:
+            frames_build(args, scenes, work)
         print(f"\nload average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -254,6 +282,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="--cli: best of this many runs per row")
     ap.add_argument("--scale", default="1,2,5", help="--cli: tiling factors of the scaled builds ('' to skip)")
     ap.add_argument("--workers", type=int, default=2, help="--cli: workers of the scaled builds")
+    ap.add_argument("--frames", type=int, default=0,
+                    help="--cli: also one build over this many frames (e.g. 100000, navtrain's size): the scene "
+                         "dataset tiled under new tokens, n = 1.5 x frames, default workers (0: skip)")
     args = ap.parse_args()
     if args.probe:
         probe_check(args.probe, args.seed)
