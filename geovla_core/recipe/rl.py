@@ -271,8 +271,9 @@ def _reinforce(planner, dataset, reward_fn, cfg: RLConfig, output_dir, resume, c
     log.close()
     decoder.eval()
     after = fingerprint(backbone, skip_lora=False)
-    if any(after.get(k) != v for k, v in before.items()):
-        raise FrozenParameterError("backbone weights changed during RL")
+    changed = [k for k, v in before.items() if after.get(k) != v]
+    if changed:
+        raise FrozenParameterError(f"backbone weights changed during RL: {', '.join(changed[:5])}")
     planner_dir = None
     if dist.is_main and cfg.save_planner and callable(getattr(planner, "save_pretrained", None)):
         planner_dir = out / "planner"

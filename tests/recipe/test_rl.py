@@ -127,6 +127,73 @@ def test_a_killed_run_resumes_to_the_same_weights(tmp_path):
         reinforce(_planner(seed=1), DATA, reward, _cfg(steps=6, checkpoint_every=3), tmp_path / "cut", resume=True)
 
 
+@pytest.mark.slow
+def test_a_sigkilled_run_resumes_to_the_same_weights(tmp_path):
+    """A hard kill (SIGKILL after step 4, the last checkpoint at step 3): no cleanup runs, and resuming from what is
+    on disk ends with the weights of an uninterrupted run, each step logged once."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from geovla_core.recipe.checkpoint import list_checkpoints
+
+    run = tmp_path / "killed"
+    env = {k: v for k, v in os.environ.items() if k not in ("WORLD_SIZE", "RANK", "LOCAL_RANK")}
+    proc = subprocess.run([sys.executable, str(Path(__file__).with_name("_rl_child.py")), str(run), "--steps", "6",
+                           "--every", "3", "--kill-at", "4"], env={**env, "OMP_NUM_THREADS": "1"},
+                          capture_output=True, text=True, timeout=240)
+    assert proc.returncode == -9, proc.stderr[-2000:]  # it really died by SIGKILL
+    assert not (run / "rl_summary.json").exists() and not (run / "planner").exists()
+    assert [p.name for p in list_checkpoints(run / "checkpoints")] == ["step-00000003.safetensors"]
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the child runs single-threaded; match it for bitwise-equal float sums
+    try:
+        ran = []
+        resumed = reinforce(_planner(), DATA, reward, _cfg(steps=6, checkpoint_every=3), run, resume=True,
+                            callbacks=[lambda step, record: ran.append(step)])
+        straight = reinforce(_planner(), DATA, reward, _cfg(steps=6, checkpoint_every=3), tmp_path / "straight")
+    finally:
+        torch.set_num_threads(threads)
+    assert ran == [4, 5, 6]  # it went on from the step-3 checkpoint
+    for k, v in straight.planner.decoder.state_dict().items():
+        assert torch.equal(v, resumed.planner.decoder.state_dict()[k]), k
+    steps = [json.loads(line)["step"] for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert steps == list(range(1, 7))  # step 4, logged before the kill, is redone and logged once
+
+
+def test_the_backbone_stays_frozen(tmp_path):
+    """The VLM is frozen in RL (DiffGRPO): its weights end bitwise unchanged, and a decoder that shares or writes
+    backbone weights is refused."""
+    from geovla_core.recipe.lora import FrozenParameterError
+
+    planner = _planner()
+    before = {k: v.clone() for k, v in planner.backbone.state_dict().items()}
+    reinforce(planner, DATA, reward, _cfg(steps=3), tmp_path / "ok")
+    assert all(torch.equal(v, planner.backbone.state_dict()[k]) for k, v in before.items())
+
+    shared = _planner()
+    shared.decoder.shared = shared.backbone.embed
+    with pytest.raises(FrozenParameterError, match="shares parameters"):
+        reinforce(shared, DATA, reward, _cfg(steps=1), tmp_path / "shared")
+
+    class Sneaky(GaussianPolicy):
+        def __init__(self, backbone):
+            super().__init__()
+            self.__dict__["bb"] = backbone  # not a submodule: hidden from parameters()
+
+        def rl_log_prob(self, *args):
+            with torch.no_grad():
+                self.bb.conv[0].bias.add_(1e-3)
+            return super().rl_log_prob(*args)
+
+    sneaky = _planner()
+    sneaky.decoder = Sneaky(sneaky.backbone)
+    with pytest.raises(FrozenParameterError, match=r"backbone weights changed during RL: conv\.0\.bias"):
+        reinforce(sneaky, DATA, reward, _cfg(steps=1), tmp_path / "sneaky")
+
+
 def test_a_decoder_without_rl_methods_is_refused(tmp_path):
     planner = _planner()
     planner.decoder.rl_sample = None
