@@ -88,13 +88,14 @@ def _same(a, b) -> bool:
     return a == b
 
 
-def identical(swap: Swap, scenes, preds) -> tuple[int, int]:
-    from geovla_core.scoring import PDMScorer
-
+def identical(swap: Swap, scenes, preds, workers: int = 1) -> tuple[int, int]:
     out = []
     for old in (True, False):
         swap.use(old)
-        out.append(PDMScorer(keep_states=True).score(scenes, preds).scenes)
+        from geovla_core.scoring import PDMScorer  # after the swap: the class of this mode
+
+        with PDMScorer(keep_states=True, workers=workers) as scorer:
+            out.append(scorer.score(scenes, preds).scenes)
     swap.use(False)
     same = sum(_same(vars(a), vars(b)) for a, b in zip(*out))
     return same, len(scenes)
@@ -154,6 +155,8 @@ def main() -> None:
     ap.add_argument("--child", type=int, default=60,
                     help="cold scenes of the forked-child runs (a fresh worker's share of --cold; 0: skip)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--ballast", type=int, default=0,
+                    help="given-reference scenes loaded and scored in this process before the timed runs (0: none)")
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     import importlib
@@ -174,7 +177,15 @@ def main() -> None:
     fx_scenes, fx_preds = bench_pdms.load(60, cold=True)
     print("identical, fixtures cold: %d/%d" % identical(swap, fx_scenes, fx_preds))
     if args.check:
-        print("identical, %d distinct cold scenes: %d/%d" % ((args.check,) + identical(swap, *bench_pdms.load(args.check, True))))
+        check = bench_pdms.load(args.check, True)
+        print("identical, %d distinct cold scenes: %d/%d" % ((args.check,) + identical(swap, *check)))
+        print("identical, %d distinct cold scenes through %d fresh workers: %d/%d"
+              % ((args.check, args.workers) + identical(swap, *check, workers=args.workers)))
+    if args.ballast:  # as bench_pdms.py's cold rows run: after its given-reference rows, in the same process
+        from geovla_core.scoring import PDMScorer
+
+        ballast = bench_pdms.load(args.ballast, False)
+        PDMScorer().score(*ballast)
     results = {True: {"inproc": [], "fresh": [], "child": []}, False: {"inproc": [], "fresh": [], "child": []}}
     inproc = bench_pdms.load(args.inproc, True) if args.inproc else None
     cold = bench_pdms.load(args.cold, True) if args.cold else None

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import itertools
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -256,6 +257,21 @@ class _Inherited:
     stop: int
 
 
+_SCORING_THREAD: dict[int, ThreadPoolExecutor] = {}  # per worker process (keyed by pid: not one inherited by fork)
+
+
+def _on_scoring_thread(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` on this process's one scoring thread. A forked worker's main thread allocates
+    from the heap it inherited, whose free chunks lie scattered over pages shared with the parent until
+    written, so nearly every page it touches costs a copy-on-write fault (2-3x the faults of a warm process,
+    more the larger the parent); a thread of its own allocates from a fresh malloc arena of its own, densely."""
+    pool = _SCORING_THREAD.get(os.getpid())
+    if pool is None:
+        _SCORING_THREAD.clear()
+        pool = _SCORING_THREAD[os.getpid()] = ThreadPoolExecutor(max_workers=1, thread_name_prefix="geovla-pdms")
+    return pool.submit(fn, *args, **kwargs).result()
+
+
 def _worker(args: tuple) -> list[SceneScore]:
     jobs, cache_dir, planner, keep_states = args
     if isinstance(jobs, _Inherited):
@@ -263,7 +279,7 @@ def _worker(args: tuple) -> list[SceneScore]:
     else:  # workers already running: scenes inherited at the fork are no longer needed here
         _INHERITED.clear()
     memo = _WORKER_MEMOS.setdefault(repr(planner), {})
-    out = score_chunk(jobs, cache_dir, planner, memo=memo)
+    out = _on_scoring_thread(score_chunk, jobs, cache_dir, planner, memo=memo)
     if not keep_states:  # do not ship what the caller drops
         for s in out:
             s.details.pop("simulated_states", None)
