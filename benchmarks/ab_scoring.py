@@ -152,6 +152,8 @@ def main() -> None:
     ap.add_argument("--check", type=int, default=300, help="cold scenes compared bit for bit (0: skip)")
     ap.add_argument("--inproc", type=int, default=240, help="cold scenes of the in-process runs (0: skip)")
     ap.add_argument("--cold", type=int, default=120, help="cold scenes of the fresh-workers runs (0: skip)")
+    ap.add_argument("--given", type=int, default=0,
+                    help="given-reference scenes of fresh-workers runs as well (0: skip)")
     ap.add_argument("--child", type=int, default=60,
                     help="cold scenes of the forked-child runs (a fresh worker's share of --cold; 0: skip)")
     ap.add_argument("--workers", type=int, default=2)
@@ -186,7 +188,8 @@ def main() -> None:
 
         ballast = bench_pdms.load(args.ballast, False)
         PDMScorer().score(*ballast)
-    results = {True: {"inproc": [], "fresh": [], "child": []}, False: {"inproc": [], "fresh": [], "child": []}}
+    results = {old: {"inproc": [], "fresh": [], "given": [], "child": []} for old in (True, False)}
+    given = bench_pdms.load(args.given, False) if args.given else None
     inproc = bench_pdms.load(args.inproc, True) if args.inproc else None
     cold = bench_pdms.load(args.cold, True) if args.cold else None
     child = None
@@ -205,6 +208,8 @@ def main() -> None:
                 results[old]["child"].append(run_child(child))
             if cold:
                 results[old]["fresh"].append(run_fresh(*cold, args.workers))
+            if given:
+                results[old]["given"].append(run_fresh(*given, args.workers))
     swap.use(False)
     if inproc:
         a, b = min(results[True]["inproc"]), min(results[False]["inproc"])
@@ -226,6 +231,12 @@ def main() -> None:
             a = max(r[i] for r in results[True]["fresh"])
             b = max(r[i] for r in results[False]["fresh"])
             print(f"fresh {args.workers} workers, {args.cold} cold scenes, {what} (best of {args.repeat}): "
+                  f"A {a:.1f}  B {b:.1f}  B/A {b / a:.3f}")
+    if given:
+        for i, what in ((0, "wall scenes/s"), (1, "scenes/CPU-s")):
+            a = max(r[i] for r in results[True]["given"])
+            b = max(r[i] for r in results[False]["given"])
+            print(f"fresh {args.workers} workers, {args.given} given-reference scenes, {what} (best of {args.repeat}): "
                   f"A {a:.1f}  B {b:.1f}  B/A {b / a:.3f}")
     print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
