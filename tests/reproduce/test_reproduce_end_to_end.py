@@ -70,7 +70,12 @@ def test_the_table_is_computed_from_the_stored_per_scene_scores(reproduced):
         assert row["pdms_minus_baseline"]["mean"] == pytest.approx(sum(diffs) / len(diffs))
 
 
-def test_a_rerun_resumes_and_redoes_only_what_is_missing(reproduced, monkeypatch):
+def test_a_rerun_resumes_and_redoes_only_what_is_missing(reproduced, monkeypatch, request):
+    # the rerun (table3 only) rewrites results.json, tables.md and figures/, which the module's other tests read:
+    # put them back afterwards, or those tests fail when they run after this one (random order)
+    kept = {p: p.read_bytes() for p in [reproduced / "results.json", reproduced / "tables.md",
+                                        *(reproduced / "figures").iterdir()]}
+    request.addfinalizer(lambda: [p.write_bytes(data) for p, data in kept.items()])
     runs = reproduced / "runs"
     before = {p.name: p.stat().st_mtime_ns for p in runs.glob("*.json")}
     (runs / "dynvla-dynamic-none-s1.json").unlink()  # as if killed before this run finished
