@@ -1,4 +1,4 @@
-"""PDM scorer throughput on this machine: ``python benchmarks/bench_pdms.py [--scenes 960] [--cold 120]``.
+"""PDM scorer throughput on this machine: ``python benchmarks/bench_pdms.py [--scenes 960] [--cold 120] [--repeat K] [--own-process]``.
 
 Scenes: the 60 NAVSIM v1.1 reference scenes (tests/data/navsim-fixtures), repeated under new tokens with
 the whole scene shifted by a few centimetres per repeat and the prediction changed slightly, so every
@@ -136,6 +136,22 @@ def rates(n: int, cold: bool, workers: int) -> list[tuple[str, tuple[float, floa
     return rows
 
 
+def print_path(label: str, n: int, cold: bool, workers: int, repeat: int) -> None:
+    """One path's rows; with ``repeat`` > 1 each row's median over that many runs (fresh scorers every run)
+    and the range of the wall rate, since one run on a shared machine can be off by tens of per cent."""
+    runs = [rates(n, cold, workers) for _ in range(repeat)]
+    names = [name for name, _ in runs[0]]
+    med = [(float(np.median([r[i][1][0] for r in runs])), float(np.median([r[i][1][1] for r in runs])))
+           for i in range(len(names))]
+    lo_hi = [(min(r[i][1][0] for r in runs), max(r[i][1][0] for r in runs)) for i in range(len(names))]
+    base = med[0][0]
+    navsim = 1.0 / NAVSIM_S_PER_SCENE
+    print(f"-- {label}, {n} scenes" + (f" (median of {repeat} runs; wall range)" if repeat > 1 else ""))
+    for name, (r, cpu), (lo, hi) in zip(names, med, lo_hi):
+        spread = f"  [{lo:.1f}-{hi:.1f}]" if repeat > 1 else ""
+        print(f"{'  ' + name:<62}{r:10.1f}{r / base:12.2f}{r / navsim:10.1f}{cpu:14.1f}{spread}")
+
+
 def rss_child(n: int) -> None:
     from geovla_core.scoring import PDMScorer
 
@@ -155,10 +171,21 @@ def main() -> None:
     ap.add_argument("--cold", type=int, default=120, help="cold-path scenes per run (0: skip)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--rss-scenes", type=int, default=10000, help="scenes of the peak-RSS run (0: skip)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per path; > 1 prints each row's median and range")
+    ap.add_argument("--own-process", action="store_true",
+                    help="measure each path in a fresh process holding only its scenes (by default the cold "
+                         "path runs in the process that has just scored the given-reference scenes)")
     ap.add_argument("--rss-child", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--path-child", default="", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
     if args.rss_child:
         rss_child(args.rss_child)
+        return
+    if args.path_child:
+        label, n, cold = json.loads(args.path_child)
+        print_path(label, n, cold, args.workers, args.repeat)
         return
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} CPUs)")
     ok, total = fixture_matches()
@@ -170,11 +197,12 @@ def main() -> None:
     print(f"{'NAVSIM v1.1 pdm_score (recorded 0.05 s/scene, 1 core)':<62}{navsim:10.1f}{'':>12}{1.0:10.1f}{navsim:14.1f}")
     paths = [("given reference", args.scenes, False)] + ([("cold (PDM-Closed)", args.cold, True)] if args.cold else [])
     for label, n, cold in paths:
-        rows = rates(n, cold, args.workers)
-        base = rows[0][1][0]
-        print(f"-- {label}, {n} scenes")
-        for name, (r, cpu) in rows:
-            print(f"{'  ' + name:<62}{r:10.1f}{r / base:12.2f}{r / navsim:10.1f}{cpu:14.1f}")
+        if args.own_process:  # a process holding only this path's scenes, as `geovla evaluate` on them would be
+            sys.stdout.flush()
+            subprocess.run([sys.executable, __file__, "--path-child", json.dumps([label, n, cold]),
+                            "--workers", str(args.workers), "--repeat", str(args.repeat)], check=True)
+        else:
+            print_path(label, n, cold, args.workers, args.repeat)
     if args.rss_scenes:
         out = subprocess.run([sys.executable, __file__, "--rss-child", str(args.rss_scenes)], capture_output=True,
                              text=True, check=True).stdout
