@@ -16,7 +16,7 @@ import torch
 from ..errors import DatasetError
 from ..types import CURRENT_FRAME, PlanningInput, Trajectory
 
-__all__ = ["as_plan_sample", "PlanContext", "planner_dataset"]
+__all__ = ["as_plan_sample", "encode_samples", "PlanContext", "planner_dataset"]
 
 
 def planner_dataset(dataset: Any, planner: Any) -> Any:
@@ -47,6 +47,18 @@ def as_plan_sample(item: Any, index: int) -> tuple[PlanningInput, Trajectory]:
         raise DatasetError(f"planning sample {index}: expected (PlanningInput, Trajectory) or an item with "
                            f".input and .expert, got {type(item).__name__}")
     return inp, expert
+
+
+def encode_samples(planner: Any, dataset: Sequence[Any], ctx: "PlanContext", indices: Sequence[int],
+                   device: torch.device):
+    """F of samples ``indices`` (no gradients): the current images, and the earlier frames of a planner reading
+    them; what stage 2 and RL feed the decoder."""
+    from ..planner import encode_inputs, input_frames
+
+    inputs = [as_plan_sample(dataset[i], i)[0] for i in indices]
+    with torch.no_grad():
+        return encode_inputs(planner.backbone, inputs, [ctx.prompts[i] for i in indices], input_frames(planner),
+                             device)
 
 
 class PlanContext:

@@ -44,7 +44,7 @@ import numpy as np
 import torch
 
 from ..errors import ConfigError, ValidationError
-from ..planner import check_planner, encode_inputs, input_frames
+from ..planner import check_planner
 from .checkpoint import latest_checkpoint, restore_decoder_run, rng_state, save_checkpoint
 from .config import OptimSettings
 from ..seeding import derive_seed, isolated_rng
@@ -52,7 +52,7 @@ from .distributed import all_reduce_sum, init_distributed, shutdown
 from .lora import FrozenParameterError, fingerprint
 from .optim import build_optimizer, build_scheduler, clip_gradients
 from .runlog import RunLog
-from .plan_samples import PlanContext, as_plan_sample, planner_dataset
+from .plan_samples import PlanContext, encode_samples, planner_dataset
 from .progress import progress_bar
 
 #: reward_fn(dataset indices (one per sampled plan), poses (N, n, 3)) -> rewards (N,), invalid plans scoring 0
@@ -287,16 +287,10 @@ def _reinforce(planner, dataset, reward_fn, cfg: RLConfig, output_dir, resume, c
     return result
 
 
-def _encode(planner: Any, dataset: Sequence[Any], ctx: PlanContext, idx: Sequence[int], device: torch.device):
-    inputs = [as_plan_sample(dataset[i], i)[0] for i in idx]
-    with torch.no_grad():
-        return encode_inputs(planner.backbone, inputs, [ctx.prompts[i] for i in idx], input_frames(planner), device)
-
-
 def _rollout(planner, dataset, ctx, idx, decoder, reference, reward_fn, cfg: RLConfig, device) -> dict[str, Any]:
     """Sample ``group`` plans per scene, score them, and keep what the loss needs (no gradients)."""
     sel = torch.tensor(idx)
-    inputs = (_encode(planner, dataset, ctx, idx, device), ctx.history[sel].to(device), ctx.ego[sel].to(device),
+    inputs = (encode_samples(planner, dataset, ctx, idx, device), ctx.history[sel].to(device), ctx.ego[sel].to(device),
               ctx.command[sel].to(device))
     with torch.no_grad():
         poses, actions = decoder.rl_sample(*inputs, group=cfg.group, **cfg.sample)

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from ..errors import ValidationError
-from ..planner import check_planner, encode_inputs, input_frames
+from ..planner import check_planner, input_frames
 from .config import CacheSettings, OptimSettings, Stage2Config, load_stage2_config  # noqa: F401 (re-exported)
 from .distributed import pick_device
 from .feature_cache import FeatureCache, build_feature_cache, open_if_valid
@@ -38,7 +38,7 @@ from ..seeding import isolated_rng
 from .checkpoint import latest_checkpoint, restore_decoder_run, rng_state, save_checkpoint
 from .lora import FrozenParameterError, fingerprint
 from .optim import autocast, build_optimizer, build_scheduler, clip_gradients
-from .plan_samples import PlanContext, as_plan_sample, planner_dataset  # noqa: F401 (as_plan_sample re-exported)
+from .plan_samples import PlanContext, as_plan_sample, encode_samples, planner_dataset  # noqa: F401 (as_plan_sample re-exported)
 from .progress import progress_bar
 from .runlog import RunLog
 
@@ -55,14 +55,6 @@ class Stage2Result:
     cache_bytes: int | None = None  # size of the feature cache on disk, when used
     cache_build_s: float | None = None
     planner_dir: Path | None = None
-
-
-def _encode(planner: Any, dataset: Sequence[Any], ctx: PlanContext, indices: Sequence[int], device: torch.device):
-    """F of samples ``indices``: the current images, and the earlier frames of a planner reading them."""
-    inputs = [as_plan_sample(dataset[i], i)[0] for i in indices]
-    with torch.no_grad():
-        return encode_inputs(planner.backbone, inputs, [ctx.prompts[i] for i in indices], input_frames(planner),
-                             device)
 
 
 def _backbone_key(fp: dict) -> str:
@@ -132,7 +124,7 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
             step = cfg.encode_batch_size
             spans = [list(range(i, min(n, i + step))) for i in range(0, n, step)]
             with progress_bar(cfg.progress, n, "stage 2 cache") as bar:
-                cache = build_feature_cache(cache_dir, ((s, _encode(planner, dataset, ctx, s, device)) for s in spans),
+                cache = build_feature_cache(cache_dir, ((s, encode_samples(planner, dataset, ctx, s, device)) for s in spans),
                                             n, int(backbone.hidden_size), key, on_batch=bar.update, **storage)
             cache_build_s = time.perf_counter() - t0
 
@@ -165,7 +157,7 @@ def _finetune(planner: Any, dataset: Sequence[Any], cfg: Stage2Config, output_di
                 order += rng.permutation(n).tolist()
             idx, order = order[: cfg.batch_size], order[cfg.batch_size:]
             t0 = time.perf_counter()
-            feats = cache.get(idx, device, feature_dtype) if cache is not None else _encode(planner, dataset, ctx, idx, device)
+            feats = cache.get(idx, device, feature_dtype) if cache is not None else encode_samples(planner, dataset, ctx, idx, device)
             sel = torch.tensor(idx)
             if side is not None:
                 feats = dataclasses.replace(feats, side={k: v[sel].to(device) for k, v in side.items()})
