@@ -18,7 +18,7 @@ from torch import nn
 
 from ..hookspecs import hookimpl
 from ..backbones import BACKBONE_FILE
-from ..planner import BackboneOutput, LoraTargets, encode_inputs, input_frames
+from ..planner import BackboneOutput, LoraTargets, encode_batch, input_frames
 from ..plugins import register_plugin, unregister_plugin
 from ..types import Command, EgoState, PlanningInput, Trajectory, stack_inputs
 
@@ -133,8 +133,8 @@ def decoder_inputs(planner: Any, samples: Sequence[PlanningInput | tuple[Plannin
     :func:`planning_dataset`): the backbone's features of the images and prompts (no gradient), then the
     history, ego state and command tensors."""
     inputs = [s if isinstance(s, PlanningInput) else s[0] for s in samples]
-    b = stack_inputs(inputs)
-    feats = encode_inputs(planner.backbone, inputs, planner.prompts(inputs), input_frames(planner))
+    b = stack_inputs(inputs, input_frames(planner))
+    feats = encode_batch(planner.backbone, b, planner.prompts(inputs))
     return feats, torch.from_numpy(b["history"]), torch.from_numpy(b["ego_state"]), torch.from_numpy(b["command"])
 
 
