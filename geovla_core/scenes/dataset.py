@@ -257,6 +257,7 @@ class SceneDataset:
         self.summaries = [summaries[i] for i in keep]
         self.load_images = load_images
         self.input_frames: tuple[float, ...] = CURRENT_FRAME
+        self._frames_who = "the planner"  # who reads the frames, for error messages
 
     def with_input_frames(self, frames: Sequence[float], who: str = "the planner") -> "SceneDataset":
         """This dataset (a shallow copy) whose samples' inputs carry the front images at ``frames`` (a planner's
@@ -328,7 +329,7 @@ class SceneDataset:
         if self.input_frames != CURRENT_FRAME:
             from .input_frames import with_input_frames
 
-            inp = with_input_frames(inp, sc, self.input_frames, self.camera, getattr(self, "_frames_who", "the planner"))
+            inp = with_input_frames(inp, sc, self.input_frames, self.camera, self._frames_who)
         return SceneSample(inp, sc.expert, sc)
 
     def __iter__(self) -> Iterator[SceneSample]:
