@@ -9,6 +9,7 @@ Nothing here is used at run time; ``import geovla_core`` does not import it (it 
   in the backbone directory format :mod:`geovla_core.backbones` reads (``geovla_backbone.json`` + safetensors).
 - :func:`planning_dataset`: synthetic ``(PlanningInput, Trajectory)`` pairs whose trajectory a decoder
   can learn from the command and the ego speed (and whose image is tinted by the command).
+- :func:`scene_dataset`: a small seeded dataset of generated planning scenes on one bundled map.
 - :func:`decoder_inputs`: what a planner's decoder takes for a batch of inputs (the frozen backbone's features,
   history, ego state, command), for tests that drive a decoder directly.
 - :func:`registered_backbone_family`: registers ``TinyBackbone`` under a family name on the process-wide
@@ -33,10 +34,10 @@ are in :mod:`geovla_core.testing_fixtures`.
 from typing import Any
 
 from .helpers import (TINY_FAMILY, WEIGHTS_FILE, TinyBackbone, decoder_inputs, planning_dataset, planning_sample,
-                      registered_backbone_family, torch_threads)
+                      registered_backbone_family, scene_dataset, torch_threads)
 
 __all__ = ["PlannerTests", "RLPlannerTests", "TINY_FAMILY", "TinyBackbone", "WEIGHTS_FILE", "decoder_inputs", "planning_dataset", "planning_sample",
-           "registered_backbone_family", "torch_threads"]
+           "registered_backbone_family", "scene_dataset", "torch_threads"]
 
 
 def __getattr__(name: str) -> Any:

@@ -127,6 +127,21 @@ def planning_dataset(n: int = 32, seed: int = 0) -> list[tuple[PlanningInput, Tr
 
 
 @torch.no_grad()
+def scene_dataset(out: str | Path, n: int, seed: int = 0, map_name: str = "simple_4way", height: int = 32,
+                  width: int = 64, **dataset_options: Any):
+    """A small seeded dataset of generated planning scenes on one bundled map (name contains ``map_name``), built
+    in ``out`` with a ``height`` x ``width`` front camera and opened as a
+    :class:`~geovla_core.scenes.dataset.SceneDataset` (``dataset_options``, e.g. ``load_images=False``)."""
+    from ..scenes.build import BuildConfig, build_dataset, bundled_map_files
+    from ..scenes.camera import CameraConfig
+    from ..scenes.dataset import SceneDataset
+
+    maps = [m for m in bundled_map_files() if map_name in m.name]
+    build_dataset(BuildConfig(maps=maps, n=n, seed=seed, include_logged=False,
+                              camera=CameraConfig(height=height, width=width)), out, overwrite=True)
+    return SceneDataset(out, **dataset_options)
+
+
 def decoder_inputs(planner: Any, samples: Sequence[PlanningInput | tuple[PlanningInput, Trajectory]]
                    ) -> tuple[BackboneOutput, torch.Tensor, torch.Tensor, torch.Tensor]:
     """What ``planner.decoder`` takes for ``samples`` (planning inputs, or the ``(input, target)`` pairs of

@@ -156,15 +156,9 @@ def test_a_planner_reading_the_current_image_never_gets_or_encodes_an_earlier_fr
 # ------------------------------------------------------------------ the scene dataset renders the earlier frame
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.camera import CameraConfig
-    from geovla_core.scenes.dataset import SceneDataset
+    from geovla_core.testing import scene_dataset
 
-    out = tmp_path_factory.mktemp("frames_scenes")
-    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
-    build_dataset(BuildConfig(maps=maps, n=6, seed=1, include_logged=False, camera=CameraConfig(height=32, width=64)),
-                  out, overwrite=True)
-    return SceneDataset(out)
+    return scene_dataset(tmp_path_factory.mktemp("frames_scenes"), n=6, seed=1)
 
 
 def test_the_earlier_frame_is_rendered_from_the_past_agents_and_history(scenes):

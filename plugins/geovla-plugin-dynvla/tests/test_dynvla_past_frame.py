@@ -22,15 +22,9 @@ SIZES = dict(d_model=32, num_layers=1, num_heads=2, ffn_dim=64, vocab_size=700, 
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.camera import CameraConfig
-    from geovla_core.scenes.dataset import SceneDataset
+    from geovla_core.testing import scene_dataset
 
-    out = tmp_path_factory.mktemp("past_frame_scenes")
-    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
-    build_dataset(BuildConfig(maps=maps, n=8, seed=0, include_logged=False, camera=CameraConfig(height=32, width=64)),
-                  out, overwrite=True)
-    return SceneDataset(out)
+    return scene_dataset(tmp_path_factory.mktemp("past_frame_scenes"), n=8, seed=0)
 
 
 def test_the_flag_and_the_presets():
