@@ -126,7 +126,6 @@ def planning_dataset(n: int = 32, seed: int = 0) -> list[tuple[PlanningInput, Tr
     return [planning_sample(rng) for _ in range(n)]
 
 
-@torch.no_grad()
 def scene_dataset(out: str | Path, n: int, seed: int = 0, map_name: str = "simple_4way", height: int = 32,
                   width: int = 64, **dataset_options: Any):
     """A small seeded dataset of generated planning scenes on one bundled map (name contains ``map_name``), built
@@ -142,6 +141,7 @@ def scene_dataset(out: str | Path, n: int, seed: int = 0, map_name: str = "simpl
     return SceneDataset(out, **dataset_options)
 
 
+@torch.no_grad()
 def decoder_inputs(planner: Any, samples: Sequence[PlanningInput | tuple[PlanningInput, Trajectory]]
                    ) -> tuple[BackboneOutput, torch.Tensor, torch.Tensor, torch.Tensor]:
     """What ``planner.decoder`` takes for ``samples`` (planning inputs, or the ``(input, target)`` pairs of
