@@ -174,6 +174,12 @@ def plans_from_poses(poses: np.ndarray, interval_s: float,
 CURRENT_FRAME: tuple[float, ...] = (0.0,)
 
 
+def same_frame_time(a: float, b: float) -> bool:
+    """Whether two frame times (seconds from t) name the same frame; times read from configs and JSON may
+    differ from the ones written by float noise, far below a frame interval."""
+    return abs(a - b) < 1e-6
+
+
 def _check_image(value: Any, what: str) -> np.ndarray:
     img = np.asarray(value)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
@@ -252,7 +258,7 @@ class PlanningInput:
             if t == 0.0:
                 out.append(self.image)
                 continue
-            hits = [p for s, p in zip(self.past_times_s, self.past_images) if abs(s - t) < 1e-6]
+            hits = [p for s, p in zip(self.past_times_s, self.past_images) if same_frame_time(s, t)]
             if not hits:
                 have = ", ".join(f"{s:+g} s" for s in self.past_times_s) or "none"
                 raise ValidationError(f"PlanningInput{'' if self.token is None else f' {self.token}'}: field "

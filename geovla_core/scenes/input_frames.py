@@ -20,7 +20,7 @@ from functools import lru_cache
 import numpy as np
 
 from geovla_core.errors import ValidationError
-from geovla_core.types import CURRENT_FRAME, PlanningInput, check_input_frames
+from geovla_core.types import CURRENT_FRAME, PlanningInput, check_input_frames, same_frame_time
 
 from .camera import Camera, CameraConfig
 from .frames import world_to_ego_poses
@@ -57,7 +57,7 @@ def with_input_frames(inp: PlanningInput, scene, frames: Sequence[float], camera
     cam = dataclasses.replace(camera or CameraConfig(), height=int(h), width=int(w))
     have = dict(zip(inp.past_times_s, inp.past_images))
     for t in frames[:-1]:
-        if any(abs(t - s) < 1e-6 for s in have):
+        if any(same_frame_time(t, s) for s in have):
             continue
         try:
             have[t] = render_front_at(scene, t, cam)
