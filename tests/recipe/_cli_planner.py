@@ -18,7 +18,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from geovla_core import VLAPlanner, hookimpl, register_plugin, unregister_plugin
-from geovla_core.testing import TinyBackbone
+from geovla_core.testing import TinyBackbone, scene_dataset
 
 HERE = Path(__file__).parent
 
@@ -84,10 +84,5 @@ def registered_planner(plugin: str, build: Callable[[dict | None], Any]) -> Iter
 
 def simple_scenes(out: Path, n: int) -> Path:
     """``n`` generated scenes (no logged traffic) on the bundled simple_4way map, 32x64 camera, seed 0."""
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.camera import CameraConfig
-
-    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
-    build_dataset(BuildConfig(maps=maps, n=n, seed=0, include_logged=False, camera=CameraConfig(height=32, width=64)),
-                  out, overwrite=True)
+    scene_dataset(out, n)
     return out

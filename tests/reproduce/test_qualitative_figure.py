@@ -12,15 +12,9 @@ from geovla_core.reproduce.figures import is_turning_or_curved
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.camera import CameraConfig
-    from geovla_core.scenes.dataset import SceneDataset
+    from geovla_core.testing import scene_dataset
 
-    out = tmp_path_factory.mktemp("scenes")
-    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
-    build_dataset(BuildConfig(maps=maps, n=24, seed=0, include_logged=False, camera=CameraConfig(height=32, width=64)),
-                  out, overwrite=True)
-    return SceneDataset(out, split="train")
+    return scene_dataset(tmp_path_factory.mktemp("scenes"), 24, split="train")
 
 
 def test_turning_figure_panels(scenes, tmp_path, monkeypatch):

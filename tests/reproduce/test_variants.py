@@ -12,7 +12,7 @@ import torch
 
 from geovla_core import VLAPlanner
 from geovla_core.recipe.stage2 import finetune
-from geovla_core.testing import TinyBackbone, torch_threads
+from geovla_core.testing import TinyBackbone, scene_dataset, torch_threads
 from geovla_core.variants import add_variant
 from geovla_core.variants.map_inputs import lane_labels, map_polylines
 
@@ -23,15 +23,7 @@ _spec.loader.exec_module(_parts)
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.camera import CameraConfig
-    from geovla_core.scenes.dataset import SceneDataset
-
-    out = tmp_path_factory.mktemp("scenes")
-    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
-    build_dataset(BuildConfig(maps=maps, n=12, seed=0, include_logged=False, camera=CameraConfig(height=32, width=64)),
-                  out, overwrite=True)
-    return SceneDataset(out, split="train")
+    return scene_dataset(tmp_path_factory.mktemp("scenes"), 12, split="train")
 
 
 class TokenDecoder(_parts.Decoder):

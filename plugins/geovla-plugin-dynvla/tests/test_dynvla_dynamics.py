@@ -20,21 +20,14 @@ from geovla_core.recipe.stage2 import finetune
 from geovla_core.scenes.camera import Camera, CameraConfig
 from geovla_core.scenes.frames import world_to_ego_poses
 from geovla_core.scenes.render import Boxes, render_front
-from geovla_core.testing import decoder_inputs
+from geovla_core.testing import decoder_inputs, scene_dataset
 
 SIZES = dict(d_model=32, num_layers=2, num_heads=2, ffn_dim=64, dynamics_transitions=2, dynamics_fit_steps=40)
 
 
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
-    from geovla_core.scenes.build import BuildConfig, build_dataset, bundled_map_files
-    from geovla_core.scenes.dataset import SceneDataset
-
-    out = tmp_path_factory.mktemp("dyn_scenes")
-    maps = [p for p in bundled_map_files() if "simple_4way" in p.name]
-    build_dataset(BuildConfig(maps=maps, n=8, seed=0, include_logged=False, camera=CameraConfig(height=32, width=64)),
-                  out, overwrite=True)
-    return SceneDataset(out)
+    return scene_dataset(tmp_path_factory.mktemp("dyn_scenes"), 8)
 
 
 @pytest.fixture(scope="module")
