@@ -12,7 +12,7 @@ Printed:
 * identity: every SceneScore field, its details and the simulated states of A and B, bit for bit, on the
   60 fixtures (given reference and cold) and on ``--check`` cold scenes;
 * per mode, min over ``--repeat`` interleaved runs: CPU ms per cold scene in one process
-  (``--inproc`` scenes), and for a fresh ``PDMScorer(workers=2)`` on ``--cold`` scenes its wall rate and
+  (``--inproc`` scenes; ``--inproc-given``: per given-reference scene as well), and for a fresh ``PDMScorer(workers=2)`` on ``--cold`` scenes its wall rate and
   scenes per CPU-second of the parent plus its workers; the ratio B / A of each.
 """
 
@@ -151,6 +151,8 @@ def main() -> None:
     ap.add_argument("--modules", default="scoring/drivable.py,scoring/simulation.py")
     ap.add_argument("--check", type=int, default=300, help="cold scenes compared bit for bit (0: skip)")
     ap.add_argument("--inproc", type=int, default=240, help="cold scenes of the in-process runs (0: skip)")
+    ap.add_argument("--inproc-given", type=int, default=0,
+                    help="given-reference scenes of in-process runs as well (0: skip)")
     ap.add_argument("--cold", type=int, default=120, help="cold scenes of the fresh-workers runs (0: skip)")
     ap.add_argument("--given", type=int, default=0,
                     help="given-reference scenes of fresh-workers runs as well (0: skip)")
@@ -188,9 +190,10 @@ def main() -> None:
 
         ballast = bench_pdms.load(args.ballast, False)
         PDMScorer().score(*ballast)
-    results = {old: {"inproc": [], "fresh": [], "given": [], "child": []} for old in (True, False)}
+    results = {old: {"inproc": [], "inproc_given": [], "fresh": [], "given": [], "child": []} for old in (True, False)}
     given = bench_pdms.load(args.given, False) if args.given else None
     inproc = bench_pdms.load(args.inproc, True) if args.inproc else None
+    inproc_given = bench_pdms.load(args.inproc_given, False) if args.inproc_given else None
     cold = bench_pdms.load(args.cold, True) if args.cold else None
     child = None
     if args.child:
@@ -203,6 +206,8 @@ def main() -> None:
             swap.use(old)
             if inproc:
                 results[old]["inproc"].append(run_inproc(*inproc))
+            if inproc_given:
+                results[old]["inproc_given"].append(run_inproc(*inproc_given))
             if child:
                 run_inproc(*bench_pdms.load(args.child, True))  # this process warmed by the same code first
                 results[old]["child"].append(run_child(child))
@@ -215,6 +220,10 @@ def main() -> None:
         a, b = min(results[True]["inproc"]), min(results[False]["inproc"])
         print(f"in process, {args.inproc} cold scenes, CPU ms/scene (min of {args.repeat}): A {a:.3f}  B {b:.3f}  "
               f"A/B {a / b:.3f}")
+    if inproc_given:
+        a, b = min(results[True]["inproc_given"]), min(results[False]["inproc_given"])
+        print(f"in process, {args.inproc_given} given-reference scenes, CPU ms/scene (min of {args.repeat}): "
+              f"A {a:.3f}  B {b:.3f}  A/B {a / b:.3f}")
     if child:
         for i, what in ((0, "user s"), (1, "system s"), (2, "minor faults")):
             a = min(r[i] for r in results[True]["child"])
