@@ -14,6 +14,9 @@ from .constants import EGO_HALF_LENGTH, EGO_HALF_WIDTH, REAR_AXLE_TO_CENTER
 FRONT_LEFT, REAR_LEFT, REAR_RIGHT, FRONT_RIGHT, CENTER = range(5)
 _HALF_PI = np.pi / 2.0
 EGO_RADIUS = float(np.hypot(EGO_HALF_LENGTH, EGO_HALF_WIDTH))  # half diagonal of the ego box
+# metres: far above the rounding of the projections below (corners taken relative to one corner, so
+# ~1e-14), far below any gap or overlap that matters; pairs closer to touching than this go to GEOS
+SEPARATION_MARGIN = 1e-6
 
 
 def translate_lon_lat(centers: np.ndarray, headings: np.ndarray, lon: float | np.ndarray,
@@ -75,3 +78,32 @@ def ring_polygons(rings: np.ndarray) -> np.ndarray:
     out = shapely.from_ragged_array(shapely.GeometryType.POLYGON, flat.reshape(-1, 2),
                                     (np.arange(0, 5 * n + 1, 5), np.arange(n + 1)))
     return out.reshape(rings.shape[:-2])
+
+
+
+def _rectangle_frames(corners: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Centre, unit axes (along, across) and half extents of ``(n, 4, 2)`` FL, RL, RR, FR box corners."""
+    center = (corners[:, FRONT_LEFT] + corners[:, REAR_RIGHT]) / 2.0
+    along = corners[:, FRONT_LEFT] - corners[:, REAR_LEFT]
+    across = corners[:, REAR_LEFT] - corners[:, REAR_RIGHT]
+    length, width = np.hypot(along[:, 0], along[:, 1]), np.hypot(across[:, 0], across[:, 1])
+    with np.errstate(invalid="ignore", divide="ignore"):  # a degenerate box: NaN axes, so undecided below
+        return center, along / length[:, None], across / width[:, None], length / 2.0, width / 2.0
+
+
+def separating_axis_test(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(intersect, decided)`` for the boxes ``a[i]``, ``b[i]`` (``(n, 4, 2)`` FL, RL, RR, FR corners), by
+    the separating-axis theorem on the four box axes. Decided where the two are apart along some axis, or
+    overlap along every axis, by more than :data:`SEPARATION_MARGIN`: there GEOS ``intersects`` gives the
+    same answer; the rest (touching within the margin, degenerate or non-finite boxes) is left to GEOS."""
+    origin = a[:, FRONT_LEFT, None]  # relative coordinates: no rounding of large map coordinates below
+    ca, ua, va, ha, wa = _rectangle_frames(a - origin)
+    cb, ub, vb, hb, wb = _rectangle_frames(b - origin)
+    d = cb - ca
+    dot = lambda p, q: p[:, 0] * q[:, 0] + p[:, 1] * q[:, 1]  # noqa: E731
+    uu, uv, vu, vv = np.abs(dot(ua, ub)), np.abs(dot(ua, vb)), np.abs(dot(va, ub)), np.abs(dot(va, vb))
+    # per axis: the two boxes' projected half extents minus the distance of their centres along it
+    overlap = np.stack([ha + hb * uu + wb * uv - np.abs(dot(d, ua)), wa + hb * vu + wb * vv - np.abs(dot(d, va)),
+                        hb + ha * uu + wa * vu - np.abs(dot(d, ub)), wb + ha * uv + wa * vv - np.abs(dot(d, vb))])
+    intersect = (overlap > SEPARATION_MARGIN).all(axis=0)
+    return intersect, intersect | (overlap < -SEPARATION_MARGIN).any(axis=0)

@@ -13,7 +13,7 @@ import numpy as np
 import shapely
 
 from .constants import AGENT_TYPES, NUM_OBSERVATION_FRAMES
-from .ego_box import CENTER, box_coords, polygons, ring_polygons
+from .ego_box import CENTER, box_coords, polygons, ring_polygons, separating_axis_test
 from .scene import Track
 
 
@@ -157,7 +157,7 @@ class Observation:
 
         A bounding-circle test in numpy picks the candidates; the exact test is GEOS ``intersects`` with
         the ego polygon prepared, the predicate NAVSIM's ``STRtree.query(..., predicate="intersects")``
-        evaluates.
+        evaluates (for rings, only where a separating-axis test in numpy cannot tell it for sure).
         """
         empty = np.empty(0, dtype=np.int64)
         if len(self.entry_track) == 0 or len(geoms) == 0:
@@ -185,8 +185,22 @@ class Observation:
             inp, ent = inp[near], ent[near]
         if len(inp) == 0:
             return empty, empty
-        cand = geoms[inp] if geoms.dtype == object else ring_polygons(geoms[inp])
-        shapely.prepare(cand)
-        hit = shapely.intersects(cand, self.polygons_of(ent))
+        if geoms.dtype == object:
+            cand = geoms[inp]
+            shapely.prepare(cand)
+            hit = shapely.intersects(cand, self.polygons_of(ent))
+        else:
+            hit = self._rings_intersect(geoms[inp], ent)
         order = np.lexsort((ent[hit], inp[hit]))
         return inp[hit][order], ent[hit][order]
+
+    def _rings_intersect(self, rings: np.ndarray, entries: np.ndarray) -> np.ndarray:
+        """GEOS ``intersects`` of each closed ego ring ``rings[i]`` with the polygon of entry ``entries[i]``;
+        GEOS polygons are made only for the pairs the separating-axis test leaves undecided."""
+        hit, decided = separating_axis_test(rings[:, :4], self.entry_coords[entries, :4])
+        todo = np.flatnonzero(~decided)
+        if len(todo):
+            cand = ring_polygons(rings[todo])
+            shapely.prepare(cand)
+            hit[todo] = shapely.intersects(cand, self.polygons_of(entries[todo]))
+        return hit
