@@ -89,12 +89,33 @@ def velocity_curvature_profiles(poses: np.ndarray, dt: float = C.DT) -> tuple[np
     return velocity, _profile(k0, kdot, dt)
 
 
+def _running(x: np.ndarray) -> np.ndarray:
+    """Sums of ``x``'s rows before each row (0 before the first), added row after row like ``np.cumsum``."""
+    out = np.empty_like(x)
+    out[0] = 0.0
+    if len(x) > 1:
+        out[1] = x[0]
+    for k in range(2, len(x)):
+        np.add(out[k - 1], x[k - 1], out=out[k])
+    return out
+
+
+def _total(x: np.ndarray) -> np.ndarray:
+    """The sum of ``x``'s rows, added row after row (the last term of ``np.cumsum``, not np.sum's pairwise)."""
+    out = x[0].copy()
+    for k in range(1, len(x)):
+        out += x[k]
+    return out
+
+
 class _Tracker:
     """``BatchLQRTracker`` with the 3x3 lateral algebra written out per component.
 
     The lateral step matrices are unit upper triangular, so the products NAVSIM forms with ``einsum`` reduce
     to a few multiply-adds; the terms are summed in einsum's order (zero terms dropped, which is exact), so
     results agree with NAVSIM's to rounding level while avoiding ~2,000 small einsum calls per scene.
+    Arrays over the horizon are horizon-major, ``(horizon, rows)``: the sequential sums over the horizon
+    then run row after row over all proposals (``np.cumsum`` along a short last axis is ~8x slower).
     """
 
     def __init__(self, proposals: np.ndarray, dt: float = C.DT):
@@ -102,69 +123,64 @@ class _Tracker:
         self.dt = dt
         self.n = C.TRACKING_HORIZON
         self.velocity, self.curvature = velocity_curvature_profiles(self.poses, dt)
+        self.sin_ref, self.cos_ref = np.sin(self.poses[..., 2]), np.cos(self.poses[..., 2])
         b, num = self.velocity.shape
         # reference velocity and curvature window for every tracking index, precomputed
         self.v_ref = np.empty((num, b))
-        self.curv = np.empty((num, b, self.n))
+        self.curv = np.empty((num, self.n, b))
+        curvature = self.curvature.T
         for index in range(num):
             ref_idx = min(index + self.n, num - 1)
             self.v_ref[index] = self.velocity[:, ref_idx]
             length = ref_idx - index
-            self.curv[index, :, :length] = self.curvature[:, index:ref_idx]
-            self.curv[index, :, length:] = self.curvature[:, ref_idx, None]
+            self.curv[index, :length] = curvature[index:ref_idx]
+            self.curv[index, length:] = curvature[ref_idx]
+        self.b2_prev = _running(np.full((self.n, 1), dt))  # B[2] before each step: the same for every row
 
     def commands(self, index: int, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         dt, n = self.dt, self.n
         ref = self.poses[:, index]
         dx, dy = states[:, X] - ref[:, 0], states[:, Y] - ref[:, 1]
-        lat_err = -dx * np.sin(ref[:, 2]) + dy * np.cos(ref[:, 2])
+        lat_err = -dx * self.sin_ref[:, index] + dy * self.cos_ref[:, index]
         head_err = normalize_angle(states[:, HEADING] - ref[:, 2])
         v0 = states[:, VX]
         v_ref = self.v_ref[index]
-        curv = self.curv[index]
 
         b = len(v0)
         accel = np.zeros(b)
         steer_rate = np.zeros(b)
         stop = (v_ref <= C.STOPPING_VELOCITY) & (v0 <= C.STOPPING_VELOCITY)
         accel[stop] = -C.STOPPING_PROPORTIONAL_GAIN * (v0[stop] - v_ref[stop])
-        go = ~stop
-        if go.any():
+        if not stop.all():
+            go = ~stop if stop.any() else slice(None)  # all rows: views instead of copies
             bb = n * dt
             err = v0[go] + 0.0 - v_ref[go]
             accel[go] = (-1 / (bb * C.Q_LONGITUDINAL * bb + C.R_LONGITUDINAL)) * bb * C.Q_LONGITUDINAL * err
-            vel = v0[go, None] + np.concatenate(
-                [np.zeros((int(go.sum()), 1)), np.cumsum(np.repeat(accel[go, None] * dt, n - 1, axis=-1), axis=-1)],
-                axis=-1)
-            steer_rate[go] = self._lateral(lat_err[go], head_err[go], states[go, STEER], vel, curv[go])
+            steer_rate[go] = self._lateral(lat_err[go], head_err[go], states[go, STEER], v0[go], accel[go],
+                                           self.curv[index][:, go])
         return accel, steer_rate
 
-    def _lateral(self, e_lat: np.ndarray, e_head: np.ndarray, steer: np.ndarray, velocity: np.ndarray,
+    def _lateral(self, e_lat: np.ndarray, e_head: np.ndarray, steer: np.ndarray, v0: np.ndarray, accel: np.ndarray,
                  curvature: np.ndarray) -> np.ndarray:
         dt = self.dt
+        # the velocity over the horizon: v0 plus the running sum of the constant acceleration command
+        velocity = np.empty(curvature.shape)
+        velocity[0] = v0 + 0.0
+        step = accel * dt
+        gain = step.copy()
+        for k in range(1, len(velocity)):
+            np.add(v0, gain, out=velocity[k])
+            if k + 1 < len(velocity):
+                gain += step
         vd = velocity * dt  # A[0, 1] of each step matrix
-        w = velocity * dt / C.EGO_WHEEL_BASE  # A[1, 2]
+        w = vd / C.EGO_WHEEL_BASE  # A[1, 2] (velocity * dt / wheel base)
         c = -velocity * curvature * dt  # affine heading term
         # Unrolled recursion A <- S_k A, B <- S_k B + [0, 0, dt], g <- S_k g + [0, c_k, 0] over the horizon;
-        # cumulative sums are sequential (like the loop), unlike np.sum's pairwise reduction.
-        def seq(x: np.ndarray) -> np.ndarray:  # running sums, starting at 0 before the first step
-            out = np.zeros_like(x)
-            out[:, 1:] = np.cumsum(x[:, :-1], axis=-1)
-            return out
-
-        a12_prev = seq(w)
-        b2_prev = seq(np.full((1, w.shape[1]), dt))  # the same for every row
-        wb2 = w * b2_prev
-        b1_prev = seq(wb2)
-        g1_prev = seq(c)
-        # a full running sum's last term is the running sum before it plus the last summand (sequential sums)
-        a01 = np.cumsum(vd, axis=-1)[:, -1]
-        a12 = a12_prev[:, -1] + w[:, -1]
-        a02 = np.cumsum(vd * a12_prev, axis=-1)[:, -1]
-        b0 = np.cumsum(vd * b1_prev, axis=-1)[:, -1]
-        b1 = b1_prev[:, -1] + wb2[:, -1]
-        g0 = np.cumsum(vd * g1_prev, axis=-1)[:, -1]
-        g1 = g1_prev[:, -1] + c[:, -1]
+        # the running sums are sequential (like the loop), unlike np.sum's pairwise reduction.
+        terms = np.stack([w, w * self.b2_prev, c], axis=1)  # (horizon, 3, rows): A[1, 2], B[1], g[1] summands
+        prev = _running(terms)  # A[1, 2], B[1], g[1] before each step
+        a12, b1, g1 = prev[-1] + terms[-1]
+        a01, a02, b0, g0 = _total(np.concatenate([vd[:, None], vd[:, None] * prev], axis=1))
         q0, q1, _ = C.Q_LATERAL  # q2 = 0 drops the steering-angle error term exactly
         e0 = e_lat + a01 * e_head + a02 * steer + g0
         e1 = e_head + a12 * steer + g1
