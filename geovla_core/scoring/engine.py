@@ -60,15 +60,6 @@ class ProposalMetrics:
             self.ego_areas[idx], [self.contacts[i] for i in idx.tolist()],
         )
 
-    @staticmethod
-    def concat(parts: list[ProposalMetrics]) -> ProposalMetrics:
-        cat = lambda name: np.concatenate([getattr(p, name) for p in parts])
-        return ProposalMetrics(
-            cat("states"), cat("nc"), cat("dac"), cat("ddc"), cat("ttc"), cat("comfort"), cat("comfort_terms"),
-            cat("progress_raw"), cat("collision_step"), cat("ttc_step"), cat("ego_areas"),
-            [c for p in parts for c in p.contacts],
-        )
-
 
 @dataclass
 class PreparedScene:
@@ -172,14 +163,19 @@ class Aggregate:
 
 def aggregate(m: ProposalMetrics) -> Aggregate:
     """``PDMScorer._aggregate_scores`` over the proposals of ``m`` (scored together)."""
-    multi = m.nc * m.dac
-    progress = m.progress_raw * multi
-    best = np.max(progress)
-    if best > C.PROGRESS_DISTANCE_THRESHOLD:
-        ep = progress / best
-    else:
-        ep = np.ones(len(progress))
-        ep[multi == 0.0] = 0.0
+    return aggregate_arrays(m.nc, m.dac, m.progress_raw, m.ttc, m.comfort, m.ddc)
+
+
+def aggregate_arrays(nc: np.ndarray, dac: np.ndarray, progress_raw: np.ndarray, ttc: np.ndarray,
+                     comfort: np.ndarray, ddc: np.ndarray) -> Aggregate:
+    """:func:`aggregate` of metrics of shape ``(..., B)``: each row's ``B`` proposals scored together (e.g.
+    ``(scenes, 2)``: every scene's reference and agent proposal in one call), with the same float operations."""
+    multi = nc * dac
+    progress = progress_raw * multi
+    best = np.max(progress, axis=-1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):  # rows at or below the threshold take the other branch
+        ep = np.where(best > C.PROGRESS_DISTANCE_THRESHOLD, progress / best, np.where(multi == 0.0, 0.0, 1.0))
     weights = np.array([C.PROGRESS_WEIGHT, C.TTC_WEIGHT, C.COMFORT_WEIGHT, C.DRIVING_DIRECTION_WEIGHT])
-    weighted = (np.stack([ep, m.ttc, m.comfort, m.ddc]) * weights[:, None]).sum(axis=0) / weights.sum()
+    stacked = np.stack([ep, ttc, comfort, ddc])
+    weighted = (stacked * weights.reshape((4,) + (1,) * (stacked.ndim - 1))).sum(axis=0) / weights.sum()
     return Aggregate(ep=ep, weighted=weighted, score=multi * weighted)

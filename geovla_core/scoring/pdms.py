@@ -25,7 +25,7 @@ import numpy as np
 from ..executors import Executor, LocalExecutor, get_executor
 from .cache import ReferenceCache, scene_fingerprint
 from .constants import ReferencePlannerConfig
-from .engine import PreparedScene, ProposalMetrics, aggregate, metrics_of_scenes
+from .engine import PreparedScene, ProposalMetrics, aggregate_arrays, metrics_of_scenes
 from .errors import PredictionError, ScoringError
 from .predictions import as_trajectory
 from .reference_planner import plan_references
@@ -54,25 +54,36 @@ def _reference_from_arrays(a: Mapping[str, np.ndarray]) -> ProposalMetrics:
                            **{k: a[k] for k in _REF_FIELDS})
 
 
-def _scene_score(token: str, ref: ProposalMetrics, agent: ProposalMetrics) -> SceneScore:
-    both = ProposalMetrics.concat([ref, agent])
-    agg = aggregate(both)
-    i = 1
-    return SceneScore(
-        token=token, valid=True, nc=float(both.nc[i]), dac=float(both.dac[i]), ddc=float(both.ddc[i]),
-        ttc=float(both.ttc[i]), comfort=float(both.comfort[i]), ep=float(agg.ep[i]), score=float(agg.score[i]),
-        details={
-            "progress_raw": float(both.progress_raw[i]),
-            "reference_progress_raw": float(both.progress_raw[0]),
-            "reference": {"nc": float(both.nc[0]), "dac": float(both.dac[0]), "ttc": float(both.ttc[0]),
-                          "comfort": float(both.comfort[0]), "ep": float(agg.ep[0]), "score": float(agg.score[0])},
-            "collision_step": _finite_or_none(both.collision_step[i]),
-            "ttc_step": _finite_or_none(both.ttc_step[i]),
-            "comfort_terms": both.comfort_terms[i].tolist(),
-            "contacts": both.contacts[i],
-            "simulated_states": both.states[i],
-        },
-    )
+def _scene_scores(tokens: list[str], refs: list[ProposalMetrics], agents: list[ProposalMetrics]) -> list[SceneScore]:
+    """The SceneScore of each scene from its reference's metrics (one proposal) and metrics whose last
+    proposal is the agent's, the two aggregated together per scene as NAVSIM does, all scenes in one batch
+    of ``(scenes, 2)`` arrays."""
+    def pairs(name: str) -> np.ndarray:  # (scenes, 2): reference, agent
+        return np.array([(getattr(r, name)[0], getattr(a, name)[-1]) for r, a in zip(refs, agents)], dtype=np.float64)
+
+    nc, dac, ddc, ttc, comfort, progress = (pairs(k) for k in ("nc", "dac", "ddc", "ttc", "comfort", "progress_raw"))
+    agg = aggregate_arrays(nc, dac, progress, ttc, comfort, ddc)
+    # Python floats of every value at once (tolist), rather than a float() per value and scene
+    nc, dac, ddc, ttc, comfort, progress, ep, score = (
+        a.tolist() for a in (nc, dac, ddc, ttc, comfort, progress, agg.ep, agg.score))
+    out = []
+    for i, (token, a) in enumerate(zip(tokens, agents)):
+        out.append(SceneScore(
+            token=token, valid=True, nc=nc[i][1], dac=dac[i][1], ddc=ddc[i][1], ttc=ttc[i][1],
+            comfort=comfort[i][1], ep=ep[i][1], score=score[i][1],
+            details={
+                "progress_raw": progress[i][1],
+                "reference_progress_raw": progress[i][0],
+                "reference": {"nc": nc[i][0], "dac": dac[i][0], "ttc": ttc[i][0], "comfort": comfort[i][0],
+                              "ep": ep[i][0], "score": score[i][0]},
+                "collision_step": _finite_or_none(a.collision_step[-1]),
+                "ttc_step": _finite_or_none(a.ttc_step[-1]),
+                "comfort_terms": a.comfort_terms[-1].tolist(),
+                "contacts": a.contacts[-1],
+                "simulated_states": a.states[-1].copy(),  # not a view keeping the chunk's states alive
+            },
+        ))
+    return out
 
 
 @dataclass
@@ -81,15 +92,11 @@ class _Job:
     prediction: Any  # raw prediction, or None when missing
 
 
-def _simulate_batch(proposals: list[np.ndarray], inits: list[np.ndarray]) -> list[np.ndarray]:
-    """Simulate proposals of many scenes in one batch; ``proposals[i]`` is ``(b_i, 41, 11)``."""
-    if not proposals:
-        return []
-    sizes = [len(p) for p in proposals]
+def _simulate_batch(rows: list[np.ndarray], sizes: list[int], inits: list[np.ndarray]) -> np.ndarray:
+    """Simulate the ``(41, 11)`` proposal ``rows`` of many scenes in one batch, ``sizes[i]`` consecutive rows
+    starting from ``inits[i]``: ``(len(rows), 41, 11)`` states."""
     with np.errstate(all="ignore"):  # a diverging proposal is caught per scene below, not warned about
-        states = simulate(np.concatenate(proposals),
-                          np.concatenate([np.repeat(i[None], n, 0) for i, n in zip(inits, sizes)]))
-    return np.split(states, np.cumsum(sizes)[:-1])
+        return simulate(np.stack(rows), np.repeat(np.stack(inits), sizes, axis=0))
 
 
 def _isolated(fn, keys: list, fail) -> dict:
@@ -205,11 +212,14 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
 
     # 3. one batch: every agent proposal and every reference still to simulate, [reference, agent] per scene
     def simulate_scenes(ks: list[int]) -> dict[int, np.ndarray]:
-        rows = [np.stack([ref_inputs[k], live[k][3]]) if k in ref_inputs else live[k][3][None] for k in ks]
-        sim = dict(zip(ks, _simulate_batch(rows, [live[k][1].initial_state for k in ks])))
-        for k in ks:
-            _check_finite(sim[k][-1], "predicted trajectory")
-            _check_finite(sim[k][:-1], "reference trajectory")
+        rows = [r for k in ks for r in ((ref_inputs[k], live[k][3]) if k in ref_inputs else (live[k][3],))]
+        sizes = [1 + (k in ref_inputs) for k in ks]  # [reference, agent], or the agent alone
+        flat = _simulate_batch(rows, sizes, [live[k][1].initial_state for k in ks])
+        sim = dict(zip(ks, np.split(flat, np.cumsum(sizes)[:-1])))
+        if not np.isfinite(flat).all():
+            for k in ks:  # the first diverged scene, named (the batch is then split until it is alone)
+                _check_finite(sim[k][-1], "predicted trajectory")
+                _check_finite(sim[k][:-1], "reference trajectory")
         return sim
 
     order = list(live)
@@ -222,6 +232,7 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
     order = [k for k in order if k in states]
     with np.errstate(all="ignore"):
         computed = _isolated(metrics, order, fail)
+    pairs: dict[int, tuple[ProposalMetrics, ProposalMetrics]] = {}  # k -> (reference, metrics ending with the agent)
     for k in order:
         if k not in computed:
             continue
@@ -229,17 +240,21 @@ def score_chunk(jobs: Sequence[_Job], cache_dir: str | None = None,
         token = jobs[k].scene.token
         try:
             m = computed[k]
-            if ref is None:
-                ref, m = m.take([0]), m.take([1])
+            if ref is None:  # computed with the agent's proposal: [reference, agent]
+                ref = m.take([0])
                 if cache is not None:
                     cache.put(token, fp, _reference_to_arrays(ref, ref_inputs[k]))
             memo.pop(token, None)
             memo[token] = (prepared, ref, fp)
             while len(memo) > _MEMO_SIZE:  # bounded: drop the oldest prepared scene
                 memo.pop(next(iter(memo)))
-            results[k] = _scene_score(token, ref, m)
+            pairs[k] = (ref, m)
         except Exception as exc:  # noqa: BLE001
             fail(k, exc)
+    results.update(_isolated(lambda ks: dict(zip(ks, _scene_scores([jobs[k].scene.token for k in ks],
+                                                                   [pairs[k][0] for k in ks],
+                                                                   [pairs[k][1] for k in ks]))),
+                             list(pairs), fail))
     return [results[k] for k in sorted(results)]
 
 
