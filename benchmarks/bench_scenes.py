@@ -1,6 +1,7 @@
 """Scene-building speed of the current code against a baseline implementation, measured in one run.
 
     python benchmarks/bench_scenes.py [--n 2000] [--workers 2] [--baseline a99a3d3] [--draws 10] [--no-cli]
+        [--repeat 1] [--no-stages]
 
 The baseline is ``geovla_core/scenes`` as it was at ``--baseline`` (default: main just before the batched
 simulation and the vectorised renderer), taken from the git history into a temporary package and imported
@@ -9,8 +10,9 @@ beside the current one. Printed:
 * per stage, on one core in this process: CPU ms per generated scene (draw + simulate + assemble) and per
   rendered image, baseline and current, their ratio, and whether both give the same scenes and pixels;
 * the end-to-end build of ``--n`` scenes with ``--workers`` processes, each implementation in a fresh
-  Python process: wall s, CPU s (process + children, user + system) and the ratios, and whether the two
-  datasets are byte-identical (``scenes.jsonl``, ``manifest.json``, every image);
+  Python process (``--repeat`` times, baseline and current alternating; medians and ranges): wall s, CPU s
+  (process + children, user + system) and the ratios, and whether the two datasets are byte-identical
+  (``scenes.jsonl``, ``manifest.json``, every image);
 * the ``geovla scenes build`` command itself (same arguments), wall and CPU;
 * the load average before and after, since the machine may be shared.
 """
@@ -20,6 +22,7 @@ from __future__ import annotations
 import argparse
 import filecmp
 import os
+import re
 import resource
 import shutil
 import subprocess
@@ -58,6 +61,9 @@ def extract_baseline(commit: str, into: Path) -> None:
     subprocess.run(["tar", "-x", "-C", str(into)], input=tar, check=True)
     (into / "geovla_core" / "scenes").rename(into / BASE_PKG)
     (into / "geovla_core").rmdir()  # an empty folder of that name would shadow the installed geovla_core
+    for f in (into / BASE_PKG).rglob("*.py"):  # its imports of the rest of the core (``from ..x``) go to the installed one
+        f.write_text(re.sub(r"^(\s*)from \.\.(\w*)", lambda m: f"{m[1]}from geovla_core{'.' if m[2] else ''}{m[2]}",
+                            f.read_text(), flags=re.M))
 
 
 def children_cpu() -> float:
@@ -152,6 +158,8 @@ def main() -> None:
     ap.add_argument("--baseline", default=DEFAULT_BASELINE, help="git commit of the baseline implementation")
     ap.add_argument("--draws", type=int, default=10, help="scenes per map in the per-stage comparison")
     ap.add_argument("--no-cli", action="store_true", help="skip timing the geovla CLI command")
+    ap.add_argument("--repeat", type=int, default=1, help="end-to-end builds of each implementation, alternating")
+    ap.add_argument("--no-stages", action="store_true", help="skip the per-stage comparison")
     ap.add_argument("--keep", default=None, help="folder to keep the built datasets in (default: temporary)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
@@ -172,18 +180,26 @@ def main() -> None:
     load0 = os.getloadavg()
     print(f"baseline: geovla_core/scenes at {args.baseline}; current: {REPO}; load average {load0[0]:.2f} "
           f"(1 min), {os.cpu_count()} CPUs, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
-    stages(base, args.draws)
+    if not args.no_stages:
+        stages(base, args.draws)
 
-    print(f"-- end-to-end build: {args.n} scenes, {args.workers} workers, each in a fresh process")
-    rows = {}
-    for label, pkg in (("baseline", BASE_PKG), ("current", "geovla_core.scenes")):
-        out = work / label
-        rows[label] = timed([sys.executable, "-c", RUNNER, pkg, str(out), str(args.n), str(args.workers), str(base_dir)])
+    print(f"-- end-to-end build: {args.n} scenes, {args.workers} workers, each in a fresh process"
+          + (f"; {args.repeat} alternating runs each, median [range]" if args.repeat > 1 else ""))
+    rows: dict[str, list[tuple[float, float]]] = {"baseline": [], "current": []}
+    for _ in range(args.repeat):  # alternating, so that a change of load hits both alike
+        for label, pkg in (("baseline", BASE_PKG), ("current", "geovla_core.scenes")):
+            out = work / label
+            rows[label].append(timed([sys.executable, "-c", RUNNER, pkg, str(out), str(args.n), str(args.workers),
+                                      str(base_dir)]))
     same, how = same_dataset(work / "baseline", work / "current")
-    (wb, cb), (wc, cc) = rows["baseline"], rows["current"]
+    med = {k: (float(np.median([w for w, _ in v])), float(np.median([c for _, c in v]))) for k, v in rows.items()}
     print(f"{'':10s} {'wall s':>8s} {'CPU s':>8s} {'scenes/s':>9s}")
-    for label, (w, c) in rows.items():
-        print(f"{label:10s} {w:8.1f} {c:8.1f} {args.n / w:9.1f}")
+    for label, runs in rows.items():
+        w, c = med[label]
+        span = (f"  [{min(r[0] for r in runs):.1f}-{max(r[0] for r in runs):.1f}] wall, "
+                f"[{min(r[1] for r in runs):.1f}-{max(r[1] for r in runs):.1f}] CPU") if len(runs) > 1 else ""
+        print(f"{label:10s} {w:8.1f} {c:8.1f} {args.n / w:9.1f}{span}")
+    (wb, cb), (wc, cc) = med["baseline"], med["current"]
     print(f"ratio baseline/current: wall {wb / wc:.2f}x, CPU {cb / cc:.2f}x; datasets byte-identical: {same} ({how})")
     if not args.no_cli:
         geovla = shutil.which("geovla") or str(Path(sys.executable).with_name("geovla"))
