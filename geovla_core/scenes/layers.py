@@ -54,49 +54,66 @@ def _densify(points: np.ndarray, step: float) -> np.ndarray:
     return np.column_stack([np.interp(s, cum, points[:, 0]), np.interp(s, cum, points[:, 1])])
 
 
-CELL_M = 0.5  # cell of the near-line raster
+CELL_M = 0.5  # cell of the map's render rasters
 NEAR_CELLS = 3  # the raster tells Chebyshev cell distances 0 .. NEAR_CELLS from the nearest sample's cell
+EDGE_MARGIN_M = 1e-6  # a cell this close to a polygon edge counts as touching it (>> rounding of cell indices)
 
 
-@dataclass
-class _NearRaster:
-    """Per map, for each ``CELL_M`` cell: the Chebyshev distance (in cells) to the nearest cell holding a
-    line sample, up to ``NEAR_CELLS`` (255 beyond). A point ``d`` metres from a sample is at most
-    ``ceil(d / CELL_M)`` cells from it, so a point whose cell is farther than that for its largest
-    tolerance cannot be on a line: the KD-tree is asked only about the others (same answers)."""
+@dataclass(frozen=True)
+class _Grid:
+    """The ``CELL_M`` cells of a map's render rasters: ``shape`` (rows, cols) from ``origin``, with
+    ``NEAR_CELLS + 1`` cells beyond every layer on each side, so the outermost cells are far from all of
+    them and a point outside the grid is looked up in the outermost cell nearest to it."""
 
     origin: np.ndarray
-    level: np.ndarray  # (rows, cols) uint8
+    shape: tuple[int, int]
 
     @classmethod
-    def of(cls, pts: np.ndarray) -> "_NearRaster":
-        origin = np.floor(pts.min(axis=0) / CELL_M) * CELL_M - (NEAR_CELLS + 1) * CELL_M
-        ij = np.floor((pts - origin) / CELL_M).astype(np.int64)
-        shape = tuple(ij.max(axis=0)[::-1] + NEAR_CELLS + 2)
-        occ = np.zeros(shape, dtype=bool)
-        occ[ij[:, 1], ij[:, 0]] = True
-        level = np.full(shape, 255, dtype=np.uint8)
-        level[occ] = 0
-        for k in range(1, NEAR_CELLS + 1):  # grow by one cell in each direction (3 x 3 square), separably
-            grown = occ.copy()
-            grown[1:] |= occ[:-1]
-            grown[:-1] |= occ[1:]
-            occ = grown.copy()
-            occ[:, 1:] |= grown[:, :-1]
-            occ[:, :-1] |= grown[:, 1:]
-            level[occ & (level == 255)] = k
-        return cls(origin, level)
+    def around(cls, lo: np.ndarray, hi: np.ndarray) -> "_Grid":
+        pad = NEAR_CELLS + 1
+        origin = np.floor(np.asarray(lo, np.float64) / CELL_M) * CELL_M - pad * CELL_M
+        cols, rows = (np.floor((np.asarray(hi, np.float64) - origin) / CELL_M).astype(np.int64) + pad + 1).tolist()
+        return cls(origin, (rows, cols))
 
-    def may_be_within(self, xy: np.ndarray, tol: np.ndarray) -> np.ndarray:
-        """False only where no sample can lie within ``tol`` of the point (True is "ask the tree")."""
-        need = np.floor(tol / CELL_M + 1e-6) + 1  # >= ceil(tol / CELL_M), with a margin for rounding
+    def cell_ij(self, xy: np.ndarray) -> np.ndarray:
+        """``(N, 2)`` column and row of each point's cell (unclipped)."""
+        return np.floor((xy - self.origin) / CELL_M).astype(np.int64)
+
+    def cells(self, xy: np.ndarray) -> np.ndarray:
+        """Flat index (row-major) of each point's cell, points outside the grid clipped onto its border."""
+        rows, cols = self.shape
         ij = np.floor((xy - self.origin) / CELL_M)
-        rows, cols = self.level.shape
-        inside = (ij[:, 0] >= 0) & (ij[:, 0] < cols) & (ij[:, 1] >= 0) & (ij[:, 1] < rows)
-        lvl = np.full(len(xy), 255, dtype=np.uint8)  # outside the raster: more than NEAR_CELLS away
-        k = np.flatnonzero(inside)
-        lvl[k] = self.level[ij[k, 1].astype(np.int64), ij[k, 0].astype(np.int64)]
-        return (lvl <= need) | (need > NEAR_CELLS)
+        col = np.clip(ij[:, 0], 0, cols - 1).astype(np.intp)
+        row = np.clip(ij[:, 1], 0, rows - 1).astype(np.intp)
+        return row * cols + col
+
+
+def _near_levels(grid: _Grid, pts: np.ndarray) -> np.ndarray:
+    """Per cell of ``grid`` (flat): the Chebyshev distance (in cells) to the nearest cell holding a line
+    sample, up to ``NEAR_CELLS`` (255 beyond). A point ``d`` metres from a sample is at most
+    ``ceil(d / CELL_M)`` cells from it, so a point whose cell is farther than that for its largest
+    tolerance cannot be on a line: the KD-tree is asked only about the others (same answers)."""
+    ij = grid.cell_ij(pts)
+    occ = np.zeros(grid.shape, dtype=bool)
+    occ[ij[:, 1], ij[:, 0]] = True
+    level = np.full(grid.shape, 255, dtype=np.uint8)
+    level[occ] = 0
+    for k in range(1, NEAR_CELLS + 1):  # grow by one cell in each direction (3 x 3 square), separably
+        grown = occ.copy()
+        grown[1:] |= occ[:-1]
+        grown[:-1] |= occ[1:]
+        occ = grown.copy()
+        occ[:, 1:] |= grown[:, :-1]
+        occ[:, :-1] |= grown[:, 1:]
+        level[occ & (level == 255)] = k
+    return level.ravel()
+
+
+def _may_be_within(level: np.ndarray, cells: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """False only where no line sample can lie within ``tol`` of the point in ``cells`` (True is "ask the
+    tree")."""
+    need = np.floor(tol / CELL_M + 1e-6) + 1  # >= ceil(tol / CELL_M), with a margin for rounding
+    return (level[cells] <= need) | (need > NEAR_CELLS)
 
 
 @dataclass
@@ -107,7 +124,8 @@ class _LineClasses:
     tree: cKDTree | None
     label: np.ndarray  # class code of each sample
     half_width: np.ndarray  # per class code
-    near: _NearRaster | None = None
+    points: np.ndarray | None = None  # the samples
+    level: np.ndarray | None = None  # per cell of the map's grid, see _near_levels
 
     @classmethod
     def of(cls, classes: list[tuple[int, float, list[np.ndarray]]]) -> "_LineClasses":
@@ -122,16 +140,16 @@ class _LineClasses:
         if not pts:
             return cls(None, np.zeros(0, np.uint8), half)
         pts = np.concatenate(pts)
-        return cls(cKDTree(pts), np.concatenate(lab), half, _NearRaster.of(pts))
+        return cls(cKDTree(pts), np.concatenate(lab), half, pts)
 
-    def classify(self, xy: np.ndarray, footprint_half: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def classify(self, xy: np.ndarray, footprint_half: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(mask, code)``: points that lie on a painted line, and the line's class code (valid where
-        ``mask``)."""
+        ``mask``); ``cells`` are the points' cells in the map's grid."""
         if self.tree is None or len(xy) == 0:
             return np.zeros(len(xy), dtype=bool), np.zeros(len(xy), dtype=np.uint8)
         tol_max = np.sqrt(np.maximum(self.half_width.max(), footprint_half) ** 2 + (SAMPLE_SPACING_M / 2.0) ** 2)
         bound = float(np.max(tol_max))
-        ask = np.flatnonzero(self.near.may_be_within(xy, tol_max))
+        ask = np.flatnonzero(_may_be_within(self.level, cells, tol_max))
         mask = np.zeros(len(xy), dtype=bool)
         code = np.zeros(len(xy), dtype=np.uint8)
         if len(ask):
@@ -145,23 +163,93 @@ class _LineClasses:
         return mask, code
 
 
+OUTSIDE, INSIDE, NEAR_EDGE = 0, 1, 2  # a polygon raster's cell states
+
+
+def _edge_cells(geom, grid: _Grid) -> np.ndarray | None:
+    """Flat indices of the cells of ``grid`` that an edge of the polygon(s) ``geom`` passes through or
+    within ``EDGE_MARGIN_M`` of (None when ``geom`` holds anything but polygons)."""
+    parts = shapely.get_parts(geom)
+    if not all(shapely.get_type_id(parts) == shapely.GeometryType.POLYGON):
+        return None
+    segs = [np.stack([c[:-1], c[1:]], axis=1) for c in map(shapely.get_coordinates, shapely.get_rings(parts))
+            if len(c) >= 2]
+    if not segs:
+        return np.zeros(0, np.intp)
+    seg = np.concatenate(segs)
+    a, b = seg[:, 0], seg[:, 1]
+    # pieces of at most half a cell: the margin-grown box of each then spans at most 2 x 2 cells
+    k = np.maximum(np.ceil(np.hypot(*(b - a).T) / (0.5 * CELL_M)).astype(np.int64), 1)
+    of = np.repeat(np.arange(len(seg)), k)
+    j = np.arange(int(k.sum())) - np.repeat(np.cumsum(k) - k, k)
+    p0 = a[of] + (b[of] - a[of]) * (j / k[of])[:, None]
+    p1 = a[of] + (b[of] - a[of]) * ((j + 1) / k[of])[:, None]
+    lo = grid.cell_ij(np.minimum(p0, p1) - EDGE_MARGIN_M)
+    hi = grid.cell_ij(np.maximum(p0, p1) + EDGE_MARGIN_M)
+    cols = grid.shape[1]
+    return np.concatenate([r * cols + c for c in (lo[:, 0], hi[:, 0]) for r in (lo[:, 1], hi[:, 1])])
+
+
+def _polygon_raster(geom, grid: _Grid) -> np.ndarray | None:
+    """Per cell of ``grid`` (flat): ``INSIDE`` or ``OUTSIDE`` where the whole cell is, ``NEAR_EDGE``
+    where an edge comes near it. The cells of a row between two near-edge cells are all on one side of
+    every edge, so GEOS is asked once per such run, at its first cell's centre."""
+    edges = _edge_cells(geom, grid)
+    if edges is None:
+        return None
+    rows, cols = grid.shape
+    state = np.zeros(rows * cols, dtype=np.uint8)
+    state[edges] = NEAR_EDGE
+    free = (state != NEAR_EDGE).reshape(rows, cols)
+    starts = free.copy()
+    starts[:, 1:] &= ~free[:, :-1]  # a run starts after a near-edge cell or at the start of a row
+    ends = free.copy()
+    ends[:, :-1] &= ~free[:, 1:]
+    first, last = np.flatnonzero(starts), np.flatnonzero(ends)
+    if len(first):
+        x = grid.origin[0] + (first % cols + 0.5) * CELL_M
+        y = grid.origin[1] + (first // cols + 0.5) * CELL_M
+        run_state = shapely.contains_xy(geom, x, y).astype(np.uint8)  # INSIDE = 1, OUTSIDE = 0
+        state[free.ravel()] = np.repeat(run_state, last - first + 1)
+    return state
+
+
 @dataclass
 class _Polys:
-    """A union of polygons, prepared for fast point-in-polygon tests."""
+    """A union of polygons, prepared for fast point-in-polygon tests; with ``state`` (a
+    :func:`_polygon_raster`), points in cells away from every edge are answered from their cell."""
 
     geom: object
+    state: np.ndarray | None = None
 
     @classmethod
     def of(cls, polys: list) -> "_Polys":
+        """The union of ``polys``, without a raster (see :meth:`with_raster`)."""
         polys = [p for p in polys if p is not None and not p.is_empty]
         g = shapely.union_all(polys) if polys else Polygon()
         shapely.prepare(g)
         return cls(g)
 
-    def contains(self, xy: np.ndarray) -> np.ndarray:
+    def with_raster(self, grid: _Grid) -> "_Polys":
+        return _Polys(self.geom, None if self.geom.is_empty else _polygon_raster(self.geom, grid))
+
+    def contains(self, xy: np.ndarray, cells: np.ndarray | None = None) -> np.ndarray:
+        """Whether each point is inside; ``cells``: the points' cells in the grid the raster was built on."""
         if self.geom.is_empty or len(xy) == 0:
             return np.zeros(len(xy), dtype=bool)
-        return shapely.contains_xy(self.geom, xy[:, 0], xy[:, 1])
+        if self.state is None or cells is None:  # GEOS for the points inside the bounding box only
+            x0, y0, x1, y1 = shapely.bounds(self.geom)
+            out = np.zeros(len(xy), dtype=bool)
+            box = np.flatnonzero((xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1))
+            if len(box):
+                out[box] = shapely.contains_xy(self.geom, xy[box, 0], xy[box, 1])
+            return out
+        state = self.state[cells]
+        out = state == INSIDE
+        ask = np.flatnonzero(state == NEAR_EDGE)
+        if len(ask):
+            out[ask] = shapely.contains_xy(self.geom, xy[ask, 0], xy[ask, 1])
+        return out
 
 
 @dataclass
@@ -178,6 +266,7 @@ class MapLayers:
     drivable: _Polys
     walkway: _Polys
     lines: _LineClasses
+    grid: _Grid  # the cells of the drivable, walkway and near-line rasters
     crosswalks: list[_Crosswalk]
     dashed_full: list[np.ndarray]  # the dashed lines before cutting (for tests and the bird's-eye view)
     solid_lines: list[np.ndarray]
@@ -239,12 +328,25 @@ def _build(rmap: RoadMap) -> MapLayers:
         axis = e1 if np.linalg.norm(e1) >= np.linalg.norm(e2) else e2
         axis = axis / max(np.linalg.norm(axis), 1e-9)
         crosswalks.append(_Crosswalk(_Polys.of([c.polygon]), pts[0], axis))
+    lines = _LineClasses.of([(LABEL_BORDER, BORDER_WIDTH_M, borders), (LABEL_CURB, CURB_WIDTH_M, curbs),
+                             (LABEL_DASHED, MARKING_WIDTH_M, dashes), (LABEL_SOLID, MARKING_WIDTH_M, solid)])
+    drivable_p, walk_p = _Polys.of(drivable), _Polys.of(walk)
+    grid = _grid_around([drivable_p.geom, walk_p.geom], lines.points)
+    if lines.points is not None:
+        lines.level = _near_levels(grid, lines.points)
     return MapLayers(
-        drivable=_Polys.of(drivable), walkway=_Polys.of(walk),
-        lines=_LineClasses.of([(LABEL_BORDER, BORDER_WIDTH_M, borders), (LABEL_CURB, CURB_WIDTH_M, curbs),
-                               (LABEL_DASHED, MARKING_WIDTH_M, dashes), (LABEL_SOLID, MARKING_WIDTH_M, solid)]),
+        drivable=drivable_p.with_raster(grid), walkway=walk_p.with_raster(grid), lines=lines, grid=grid,
         crosswalks=crosswalks, dashed_full=dashed_full, solid_lines=solid,
     )
+
+
+def _grid_around(geoms: list, points: np.ndarray | None) -> _Grid:
+    """The grid that covers ``geoms`` and ``points``."""
+    boxes = [shapely.bounds(g) for g in geoms if not g.is_empty]
+    if points is not None and len(points):
+        boxes.append(np.r_[points.min(axis=0), points.max(axis=0)])
+    b = np.array(boxes) if boxes else np.zeros((1, 4))
+    return _Grid.around(b[:, :2].min(axis=0), b[:, 2:].max(axis=0))
 
 
 _CACHE: "weakref.WeakKeyDictionary[RoadMap, MapLayers]" = weakref.WeakKeyDictionary()

@@ -227,8 +227,9 @@ def render_front(
         layers = map_layers(rmap)
         xy = ego_to_world_points(grid.ground_xy[g], pose)
         foot = grid.footprint[g]
-        lab_g[layers.walkway.contains(xy)] = Label.WALKWAY
-        road = layers.drivable.contains(xy)
+        cells = layers.grid.cells(xy)
+        lab_g[layers.walkway.contains(xy, cells)] = Label.WALKWAY
+        road = layers.drivable.contains(xy, cells)
         lab_g[road] = Label.ROAD
         for cw in layers.crosswalks:
             inside = cw.polygon.contains(xy)
@@ -238,7 +239,7 @@ def render_front(
                 idx = np.flatnonzero(inside)
                 lab_g[idx[bars]] = Label.CROSSWALK
                 lab_g[idx[~bars]] = Label.ROAD
-        on_line, code = layers.lines.classify(xy, 0.5 * foot)
+        on_line, code = layers.lines.classify(xy, 0.5 * foot, cells)
         lab_g[on_line] = code[on_line]
     labels[g] = lab_g
     rgb[g] = tab.ground_rgb[lab_g.astype(np.intp) * len(g) + np.arange(len(g))]
