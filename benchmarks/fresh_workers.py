@@ -4,8 +4,9 @@
 Each repeat runs, in this process, one in-process score (after a warm-up) and one fresh
 ``PDMScorer(workers=2)`` score of the same scenes (``bench_pdms.load``), and prints user and system CPU
 and minor page faults of each (the workers' over their whole life, from /proc), the parent's CPU during
-the 2-worker call, and per worker and chunk: start and end (s after ``score()`` began), CPU, faults and
-the pickled size of the results it sends back. Linux only (/proc, fork)."""
+the 2-worker call (its own share of the chunks included), and per process and chunk: start and end (s after
+``score()`` began), CPU, faults and the pickled size of the results (what a worker sends back). Linux only
+(/proc, fork)."""
 
 from __future__ import annotations
 
@@ -30,16 +31,22 @@ _plain_map = executors.LocalExecutor.map
 _LOG: list[tuple] = []
 
 
-def _timed_worker(args: tuple):
+def _timed(fn, args: tuple):
     t0, r0 = time.time(), resource.getrusage(resource.RUSAGE_SELF)
-    out = _plain_worker(args)
+    out = fn(args)
     t1, r1 = time.time(), resource.getrusage(resource.RUSAGE_SELF)
     cpu = r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime
     return (os.getpid(), t0, t1, cpu, r1.ru_minflt - r0.ru_minflt, len(pickle.dumps(out)), len(out)), out
 
 
-def _logging_map(self, fn, tasks):
-    for info, res in _plain_map(self, fn, tasks):
+def _timed_worker(args: tuple):
+    return _timed(_plain_worker, args)
+
+
+def _logging_map(self, fn, tasks, here=None):
+    # this process's own share: its CPU includes the pool's threads receiving the worker's results meanwhile
+    timed_here = None if here is None else (lambda args: _timed(here, args))
+    for info, res in _plain_map(self, fn, tasks, here=timed_here):
         _LOG.append(info)
         yield res
 
@@ -79,8 +86,9 @@ def main() -> None:
               f"parent CPU {parent:.3f} wall {wall:.3f}")
         for pid in sorted({i[0] for i in _LOG}):
             rows = [i for i in _LOG if i[0] == pid]
-            print(f"  worker {pid}: " + "; ".join(f"{k} scenes {t0 - t:.3f}-{t1 - t:.3f} s cpu {c:.3f} faults {f} "
-                                                  f"sent {b / 1e3:.0f} kB" for _, t0, t1, c, f, b, k in rows))
+            who = "this process" if pid == os.getpid() else "worker"
+            print(f"  {who} {pid}: " + "; ".join(f"{k} scenes {t0 - t:.3f}-{t1 - t:.3f} s cpu {c:.3f} faults {f} "
+                                                 f"results {b / 1e3:.0f} kB" for _, t0, t1, c, f, b, k in rows))
     m = lambda rows, i: statistics.median(r[i] for r in rows)  # noqa: E731
     print(f"median: 1 process user {m(one, 0):.3f} sys {m(one, 1):.3f} | 2 fresh workers user {m(two, 0):.3f} "
           f"sys {m(two, 1):.3f} faults {m(two, 2):.0f} parent {m(two, 3):.3f} wall {m(two, 4):.3f}")

@@ -10,7 +10,9 @@ executor or the number of workers:
   the same tasks again on the next call over the same inputs and its in-process caches (the scorer's
   per-scene memo) stay warm; without it, tasks go to whichever worker is free (uneven tasks). Where
   workers start by fork, :meth:`LocalExecutor.forks_next_map` tells a caller that the next ``map`` starts
-  them, so inputs it holds in a module global beforehand reach the workers without being pickled;
+  them, so inputs it holds in a module global beforehand reach the workers without being pickled; with
+  ``caller_share=True`` the calling process is one of the N: it runs tasks ``i % N == 0`` itself beside
+  N - 1 worker processes;
 * ``RayExecutor(address=None)``: one Ray task per task, on the cluster at ``address`` (``"auto"``, a
   ``ray://`` URL) or on a local Ray instance started for it. Ray is an optional extra:
   ``pip install "geovla-core[ray]"``.
@@ -25,6 +27,7 @@ import multiprocessing
 import os
 import signal
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -69,17 +72,28 @@ def _worker_start() -> None:
 
 
 class LocalExecutor(Executor):
-    """In process (``workers=1``) or on ``workers`` persistent processes with task affinity."""
+    """In process (``workers=1``) or on ``workers`` persistent processes with task affinity.
+
+    ``caller_share``: this process takes one worker's share (tasks ``i % workers == 0``) and only
+    ``workers - 1`` processes are started. The caller is already warm and its memory is its own, while a
+    forked worker pays copy-on-write faults on everything it writes; it runs its tasks while the workers run
+    theirs, so ``map`` returns only after this process's share is done."""
 
     name = "local"
 
-    def __init__(self, workers: int = 1, affinity: bool = False):
+    def __init__(self, workers: int = 1, affinity: bool = False, caller_share: bool = False):
         if int(workers) < 1:
             raise ExecutorError(f"workers must be >= 1, got {workers}")
         self.workers = int(workers)
         self.affinity = affinity
+        self.caller_share = caller_share
         self._pools: list[ProcessPoolExecutor] = []
         self._pid = os.getpid()
+
+    @property
+    def processes(self) -> int:
+        """Worker processes this executor starts (``workers`` less the caller's share)."""
+        return self.workers - 1 if self.caller_share else self.workers
 
     def _ensure_pools(self) -> list[ProcessPoolExecutor]:
         if self._pools and self._pid != os.getpid():  # inherited through a fork: not ours to use
@@ -91,10 +105,17 @@ class LocalExecutor(Executor):
             ctx = _mp_context()
             if self.affinity:
                 self._pools = [ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_start)
-                               for _ in range(self.workers)]
+                               for _ in range(self.processes)]
             else:
-                self._pools = [ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_worker_start)]
+                self._pools = [ProcessPoolExecutor(max_workers=self.processes, mp_context=ctx, initializer=_worker_start)]
         return self._pools
+
+    def _pool_of(self, i: int, pools: list[ProcessPoolExecutor]) -> ProcessPoolExecutor | None:
+        """The pool that runs task ``i``; None: this process runs it (``caller_share``)."""
+        if not self.caller_share:
+            return pools[i % len(pools)]
+        slot = i % self.workers
+        return None if slot == 0 else pools[(slot - 1) % len(pools)]
 
     def forks_next_map(self, n_tasks: int) -> bool:
         """Whether ``map`` over ``n_tasks`` tasks starts new worker processes by fork (none are running):
@@ -109,20 +130,27 @@ class LocalExecutor(Executor):
             return []
         return [pid for p in self._pools for pid in (getattr(p, "_processes", None) or {})]
 
-    def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[Any]:
+    def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any],
+            here: Callable[[Any], Any] | None = None) -> Iterator[Any]:
+        """``fn(task)`` for every task, in task order; ``here``: the function for the tasks this process
+        runs itself (in process, or its share with ``caller_share``), by default ``fn``."""
         tasks = list(tasks)
+        here = here or fn
         if self.workers == 1 or len(tasks) <= 1:
-            return (fn(t) for t in tasks)
+            return (here(t) for t in tasks)
         pools = self._ensure_pools()
-        futures: list[Future] = []
+        futures: dict[int, Future] = {}
         for i, t in enumerate(tasks):
+            pool = self._pool_of(i, pools)
+            if pool is None:
+                continue
             try:
-                futures.append(pools[i % len(pools)].submit(fn, t))
+                futures[i] = pool.submit(fn, t)
             except BrokenProcessPool:  # a worker was killed while the later tasks were still being queued
-                for f in futures:
+                for f in futures.values():
                     f.cancel()
                 raise ExecutorError(f"task {i + 1} of {len(tasks)} did not start: {_dead_workers(pools)}") from None
-        return _in_order(futures, pools)
+        return _in_order(futures, [lambda t=t: here(t) for t in tasks], pools)
 
     def close(self) -> None:
         pools, self._pools = self._pools, []
@@ -137,16 +165,32 @@ class LocalExecutor(Executor):
             pass
 
 
-def _in_order(futures: list[Future], pools: Sequence[ProcessPoolExecutor]) -> Iterator[Any]:
+def _in_order(futures: dict[int, Future], run_here: list[Callable[[], Any]],
+              pools: Sequence[ProcessPoolExecutor]) -> Iterator[Any]:
+    """Results in task order: task ``i``'s future, or ``run_here[i]()`` for a task without one. While a
+    worker's result is still pending, this process runs its next own task ahead of order instead of waiting."""
+    n = len(run_here)
+    own = deque(i for i in range(n) if i not in futures)
+    ahead: dict[int, Any] = {}
     try:
-        for i, f in enumerate(futures):
+        for i in range(n):
+            f = futures.get(i)
+            if f is None:
+                if i not in ahead:
+                    own.popleft()  # task i itself: this process's earlier tasks have all run
+                    ahead[i] = run_here[i]()
+                yield ahead.pop(i)
+                continue
+            while own and not f.done():
+                j = own.popleft()
+                ahead[j] = run_here[j]()
             try:
                 result = f.result()
             except BrokenProcessPool:  # a worker killed from outside (SIGKILL, the out-of-memory killer)
-                raise ExecutorError(f"task {i + 1} of {len(futures)} did not finish: {_dead_workers(pools)}") from None
+                raise ExecutorError(f"task {i + 1} of {n} did not finish: {_dead_workers(pools)}") from None
             yield result
     finally:
-        for f in futures:
+        for f in futures.values():
             f.cancel()
 
 

@@ -13,6 +13,7 @@ on persistent worker processes when ``workers > 1`` or on Ray (:mod:`geovla_core
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -287,6 +288,21 @@ def _on_scoring_thread(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any
     return pool.submit(fn, *args, **kwargs).result()
 
 
+def _score_here(args: tuple, memo: dict) -> list[SceneScore]:
+    """A chunk the scoring process runs itself (its share beside the workers), with the scorer's memo."""
+    jobs, cache_dir, planner, keep_states = args
+    if isinstance(jobs, _Inherited):
+        jobs = _INHERITED[jobs.call][jobs.start:jobs.stop]
+    return _without_states(_on_scoring_thread(score_chunk, jobs, cache_dir, planner, memo=memo), keep_states)
+
+
+def _without_states(out: list[SceneScore], keep_states: bool) -> list[SceneScore]:
+    if not keep_states:  # do not keep (or ship) what the caller drops
+        for s in out:
+            s.details.pop("simulated_states", None)
+    return out
+
+
 def _worker(args: tuple) -> list[SceneScore]:
     jobs, cache_dir, planner, keep_states = args
     if isinstance(jobs, _Inherited):
@@ -294,11 +310,7 @@ def _worker(args: tuple) -> list[SceneScore]:
     else:  # workers already running: scenes inherited at the fork are no longer needed here
         _INHERITED.clear()
     memo = _WORKER_MEMOS.setdefault(repr(planner), {})
-    out = _on_scoring_thread(score_chunk, jobs, cache_dir, planner, memo=memo)
-    if not keep_states:  # do not ship what the caller drops
-        for s in out:
-            s.details.pop("simulated_states", None)
-    return out
+    return _without_states(_on_scoring_thread(score_chunk, jobs, cache_dir, planner, memo=memo), keep_states)
 
 
 class PDMScorer:
@@ -306,8 +318,10 @@ class PDMScorer:
     for this dataset; ``chunk_size``: scenes simulated per batch; ``progress``: show a tqdm bar;
     ``executor``: ``"local"`` (default), ``"ray"`` or an :class:`~geovla_core.executors.Executor`.
 
-    Worker processes start on the first ``score()`` that needs them and stay alive (with their per-scene
-    memo) until :meth:`close` or the end of a ``with`` block; chunk ``i`` always goes to the same worker.
+    With the local executor, ``workers=N`` is this process and N - 1 worker processes: this process scores
+    one share of the chunks itself. Worker processes start on the first ``score()`` that needs them and stay
+    alive (with their per-scene memo) until :meth:`close` or the end of a ``with`` block; chunk ``i`` always
+    goes to the same process.
     """
 
     name = "pdms"
@@ -327,13 +341,13 @@ class PDMScorer:
         self._owns_executor = not isinstance(executor, Executor)
         self._executor_spec = executor
         self._executor: Executor | None = executor if isinstance(executor, Executor) else None
-        if isinstance(executor, str):
+        if isinstance(executor, str) and executor != "local":
             self._executor = get_executor(executor, self.workers, affinity=True)
 
     @property
     def executor(self) -> Executor:
         if self._executor is None:
-            self._executor = LocalExecutor(self.workers, affinity=True)
+            self._executor = LocalExecutor(self.workers, affinity=True, caller_share=True)
         return self._executor
 
     def close(self) -> None:
@@ -379,8 +393,9 @@ class PDMScorer:
                 _INHERITED[call] = jobs  # the workers fork at the first submit and inherit the scenes
             chunks = [_Inherited(call, a, b) if call is not None else jobs[a:b] for a, b in bounds]
             tasks = [(c, self.cache_dir, self.planner, self.keep_states) for c in chunks]
+            here = {"here": functools.partial(_score_here, memo=self._memo)} if isinstance(ex, LocalExecutor) else {}
             try:
-                for res in ex.map(_worker, tasks):
+                for res in ex.map(_worker, tasks, **here):
                     out.extend(res)
                     bar.update(len(res))
             finally:

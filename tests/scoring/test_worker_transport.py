@@ -1,17 +1,20 @@
 """Scenes reach the scorer's worker processes without pickling when the workers fork during the call.
 
-A fresh ``PDMScorer(workers=2)`` forks its workers at the first submit of ``score()``; they inherit the
-call's jobs and get (start, stop) slices. A second call on the same scorer ships pickled chunks. Both must
-give exactly the in-process scores, and a bad prediction must still cost exactly its own scene.
+A fresh ``PDMScorer(workers=2)`` forks its worker at the first submit of ``score()`` (this process scores
+the other share); it inherits the call's jobs and gets (start, stop) slices. A second call on the same
+scorer ships pickled chunks. Both must give exactly the in-process scores, and a bad prediction must still
+cost exactly its own scene.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
 
 import pytest
 
-from geovla_core.executors import LocalExecutor
+from geovla_core.executors import ExecutorError, LocalExecutor
 from geovla_core.scoring import PDMScorer, pdms
 
 METRICS = ("nc", "dac", "ddc", "ttc", "comfort", "ep", "score")
@@ -34,25 +37,41 @@ def _same(a, b):
 def test_fresh_workers_inherit_the_scenes_and_score_as_in_process(scenes_preds, monkeypatch):
     scenes, preds = scenes_preds
     bad = dict(preds)
-    bad[scenes[7].token] = {"poses": [[1e300, 1e300, 0.0]] * 8, "interval_length": 0.5}
+    for k in (4, 7):  # chunk 1 (the worker's) and chunk 2 (this process's share)
+        bad[scenes[k].token] = {"poses": [[1e300, 1e300, 0.0]] * 8, "interval_length": 0.5}
     alone = PDMScorer(chunk_size=4).score(scenes, bad)
     shipped = []
     real_map = LocalExecutor.map
-    monkeypatch.setattr(LocalExecutor, "map", lambda self, fn, tasks: shipped.extend(t[0] for t in tasks)
-                        or real_map(self, fn, tasks))
+    monkeypatch.setattr(LocalExecutor, "map", lambda self, fn, tasks, **kw: shipped.extend(t[0] for t in tasks)
+                        or real_map(self, fn, tasks, **kw))
     with PDMScorer(workers=2, chunk_size=4) as scorer:
         assert scorer.executor.forks_next_map(2)
         first = scorer.score(scenes, bad)
         assert all(isinstance(c, pdms._Inherited) for c in shipped)  # slices, not scenes
         assert len(shipped) % 2 == 0 and max(c.stop - c.start for c in shipped) <= 4
         assert not pdms._INHERITED  # the parent drops its reference after the call
-        assert not scorer.executor.forks_next_map(2) and len(scorer.executor.worker_pids()) == 2
+        # workers=2: this process scores every other chunk itself beside one worker process
+        assert not scorer.executor.forks_next_map(2) and len(scorer.executor.worker_pids()) == 1
         shipped.clear()
         second = scorer.score(scenes, bad)  # running workers: pickled chunks
         assert shipped and all(isinstance(c, list) for c in shipped)
     _same(alone, first)
     _same(alone, second)
-    assert [s.token for s in first.scenes if not s.valid] == [scenes[7].token]
+    assert pdms._balanced_chunks(25, 4, 2)[1:3] == [(3, 6), (6, 9)]
+    assert [s.token for s in first.scenes if not s.valid] == [scenes[4].token, scenes[7].token]
+
+
+def _killed(args):
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_a_killed_scoring_worker_is_one_executor_error(scenes_preds, monkeypatch):
+    scenes, preds = scenes_preds
+    monkeypatch.setattr(pdms, "_worker", _killed)  # inherited by the worker at the fork
+    with PDMScorer(workers=2, chunk_size=4) as scorer:
+        with pytest.raises(ExecutorError, match=r"^task \d+ of 8 did not (start|finish): local worker process \d+ "
+                                                r"was killed by SIGKILL"):
+            scorer.score(scenes, preds)
 
 
 def test_balanced_chunks_cover_every_job_once():
@@ -75,7 +94,7 @@ def test_a_cold_batch_of_one_chunk_uses_the_workers_a_given_reference_one_does_n
     alone = PDMScorer().score(cold, sub)
     with PDMScorer(workers=2) as scorer:  # 20 cold scenes: under chunk_size=128, yet planned on both workers
         pooled = scorer.score(cold, sub)
-        assert len(scorer.executor.worker_pids()) == 2
+        assert len(scorer.executor.worker_pids()) == 1  # beside this process
     _same(alone, pooled)
     assert given
     with PDMScorer(workers=2) as scorer:  # the given-reference path of the same size stays in process
