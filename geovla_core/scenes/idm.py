@@ -55,11 +55,31 @@ def speed_profile(path: LanePath, default_limit: float, factor: float, params: I
     # backward pass: v[k] <= sqrt(v[k+1]^2 + 2 b ds)
     two_b_ds = 2.0 * params.b_comf * STEP_M
     vl = v.tolist()  # Python floats: ``x ** 2`` and math.sqrt are the same libm calls as numpy's scalars
-    for k in range(len(vl) - 2, -1, -1):
-        cap = math.sqrt(vl[k + 1] ** 2 + two_b_ds)
-        if vl[k] > cap:
-            vl[k] = cap
+    if two_b_ds * 2.0 ** 50 > float(np.abs(v).max()) ** 2:
+        # a sample no faster than its successor keeps its speed when the successor does (its cap exceeds
+        # the successor's speed), so capping can start only where the speed drops
+        stop = len(vl) - 1
+        for k in np.flatnonzero(v[:-1] > v[1:])[::-1].tolist():
+            if k < stop:
+                stop = _capped_run(vl, k, two_b_ds)
+    else:  # a step too small for that argument: every sample
+        for k in range(len(vl) - 2, -1, -1):
+            cap = math.sqrt(vl[k + 1] ** 2 + two_b_ds)
+            if vl[k] > cap:
+                vl[k] = cap
     return np.array(vl, dtype=np.float64)
+
+
+def _capped_run(vl: list[float], k: int, two_b_ds: float) -> int:
+    """Cap ``vl[k]``, ``vl[k - 1]``, ... at ``sqrt(vl[k + 1] ** 2 + two_b_ds)`` while they exceed it; the
+    index of the first sample that does not (-1 when all did)."""
+    while k >= 0:
+        cap = math.sqrt(vl[k + 1] ** 2 + two_b_ds)
+        if not vl[k] > cap:
+            return k
+        vl[k] = cap
+        k -= 1
+    return -1
 
 
 @dataclass
