@@ -19,7 +19,7 @@ from geovla_core.errors import DatasetError, MapError
 from .camera import Camera, CameraConfig
 from .dataset import DatasetWriter
 from .frames import world_to_ego_poses
-from .generated import GeneratorConfig, generate_scenes
+from .generated import GeneratorConfig, draw_scene, finish_scenes
 from .logged import EGO_TYPES, ego_anchor_times, logged_scenes
 from .render import Boxes, render_front
 from .scene import MapRef, Scene, load_map_cached
@@ -84,20 +84,27 @@ def _split_of(path: Path, name: str, holdout: Sequence[str]) -> str:
 def _generated(rmap, ref: MapRef, stem: str, seed: int, indices: Sequence[int], gen_cfg: GeneratorConfig,
                tag: str) -> list[Scene]:
     """Generated scenes ``indices`` of a map: scene ``j`` is the first successful attempt of
-    ``SeedSequence([seed, crc32(map name), j, attempt])``; all pending scenes' attempts are drawn and
-    simulated together, round by round (the same scenes as trying each ``j`` alone)."""
+    ``SeedSequence([seed, crc32(map name), j, attempt])``. A draw that fails is drawn again at once (its
+    next attempt); the drawn scenes are simulated together, and those that fail in the simulation (a
+    collision) take their next attempts in another round: the same scenes as trying each ``j`` alone."""
     key = zlib.crc32(rmap.name.encode())
     found: dict[int, Scene] = {}
+    attempt = dict.fromkeys(indices, 0)  # each scene's next attempt
     pending = list(indices)
-    for attempt in range(MAX_ATTEMPTS):
-        if not pending:
-            break
-        draws = [(f"{stem}-gen-{tag + '-' if tag else ''}{j:06d}",
-                  np.random.default_rng(np.random.SeedSequence([seed, key, j, attempt]))) for j in pending]
-        for j, sc in zip(pending, generate_scenes(rmap, ref, draws, gen_cfg)):
+    while pending:
+        drawn = []
+        for j in pending:
+            d = None
+            while d is None and attempt[j] < MAX_ATTEMPTS:
+                d = draw_scene(rmap, np.random.default_rng(np.random.SeedSequence([seed, key, j, attempt[j]])), gen_cfg)
+                attempt[j] += 1
+            if d is not None:
+                drawn.append((j, d))
+        tokens = [f"{stem}-gen-{tag + '-' if tag else ''}{j:06d}" for j, _ in drawn]
+        for (j, _), sc in zip(drawn, finish_scenes(ref, tokens, [d for _, d in drawn], gen_cfg)):
             if sc is not None:
                 found[j] = sc
-        pending = [j for j in pending if j not in found]
+        pending = [j for j, _ in drawn if j not in found and attempt[j] < MAX_ATTEMPTS]
     return [found[j] for j in indices if j in found]
 
 

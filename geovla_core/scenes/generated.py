@@ -9,6 +9,7 @@ map together (one simulation pass for all of them) and gives the same scenes as 
 
 from __future__ import annotations
 
+import bisect
 import weakref
 from dataclasses import dataclass, field
 
@@ -25,7 +26,7 @@ from .routing import (STEP_M, LanePath, cached_chain_path, lane_change_path, man
                       random_chain_forward)
 from .scene import PAST_FRAMES, PAST_INTERVAL_S, TRACK_FRAMES, AgentTracks, MapRef, Route, Scene
 
-__all__ = ["GeneratorConfig", "generate_scene", "generate_scenes", "MANEUVERS"]
+__all__ = ["GeneratorConfig", "generate_scene", "generate_scenes", "draw_scene", "finish_scenes", "MANEUVERS"]
 
 MANEUVERS = ("straight", "left_turn", "right_turn", "lane_change_left", "lane_change_right", "merge")
 DT = 0.1
@@ -48,6 +49,34 @@ class GeneratorConfig:
         "straight": 0.30, "left_turn": 0.22, "right_turn": 0.22, "lane_change_left": 0.09,
         "lane_change_right": 0.09, "merge": 0.08})
     idm: IDMParams = IDMParams()
+
+
+def _choice_cdf(p: np.ndarray) -> list[float]:
+    """The cumulative weights ``Generator.choice(len(p), p=p)`` draws from, by its own arithmetic."""
+    cdf = np.asarray(p, dtype=np.float64).cumsum()
+    cdf /= cdf[-1]
+    return cdf.tolist()
+
+
+def _choose(rng: np.random.Generator, cdf: list[float]) -> int:
+    """``rng.choice(len(cdf), p=p)`` for ``cdf = _choice_cdf(p)``: the same single uniform draw and index
+    (the first cumulative weight above it), without the call's ~30 us of argument checks."""
+    return bisect.bisect_right(cdf, rng.random())
+
+
+_TYPE_P = np.array([t[3] for t in AGENT_TYPES])
+_TYPE_CDF = _choice_cdf(_TYPE_P / _TYPE_P.sum())
+MIN_SPACING_M = 9.0  # between spawned vehicles' centres
+
+
+def _too_close(centre: np.ndarray, taken: list[np.ndarray]) -> bool:
+    """Whether ``centre`` is nearer than MIN_SPACING_M to any of ``taken``: ``np.linalg.norm`` per pair,
+    which is asked only when the squared distances (computed at once) leave the answer in doubt."""
+    d = np.asarray(taken) - centre
+    m = float((d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).min())
+    if abs(m - MIN_SPACING_M ** 2) > 1e-6 * MIN_SPACING_M ** 2:  # far beyond any rounding of either sum
+        return m < MIN_SPACING_M ** 2
+    return min(float(np.linalg.norm(centre - t)) for t in taken) < MIN_SPACING_M
 
 
 _CANDIDATES: "weakref.WeakKeyDictionary[RoadMap, dict]" = weakref.WeakKeyDictionary()
@@ -97,7 +126,7 @@ def _ego_path(rmap: RoadMap, maneuver: str, rng: np.random.Generator, v_nom: flo
 
 
 def _spawn_agents(rmap: RoadMap, ego: Vehicle, n: int, cfg: GeneratorConfig, rng: np.random.Generator):
-    taken = [ego.path.at(ego.s + REAR_AXLE_TO_CENTER)[0]]
+    taken = [ego.path.point_at(ego.s + REAR_AXLE_TO_CENTER)]
     agents: list[tuple[Vehicle, str]] = []
     region_pts = ego.path.points[int(ego.s // STEP_M): int(ego.s // STEP_M) + 140: 10]
     import shapely
@@ -106,11 +135,10 @@ def _spawn_agents(rmap: RoadMap, ego: Vehicle, n: int, cfg: GeneratorConfig, rng
         shapely.buffer(shapely.points(region_pts[0]), 50.0)
     near = [rmap.lane_ids[i] for i in np.sort(rmap.tree.query(region, predicate="intersects"))]
     near = [i for i in near if rmap.lanes[i].drivable]
-    probs = np.array([t[3] for t in AGENT_TYPES])
     for attempt in range(n * 4):
         if len(agents) >= n or not near:
             break
-        kind, length, width, _ = AGENT_TYPES[int(rng.choice(len(AGENT_TYPES), p=probs / probs.sum()))]
+        kind, length, width, _ = AGENT_TYPES[_choose(rng, _TYPE_CDF)]
         length *= rng.uniform(0.9, 1.1)
         on_ego_path = attempt % 3 == 0
         if on_ego_path:  # a leader or a follower on the ego's own path
@@ -123,8 +151,8 @@ def _spawn_agents(rmap: RoadMap, ego: Vehicle, n: int, cfg: GeneratorConfig, rng
             lane = near[int(rng.integers(len(near)))]
             path = cached_chain_path(rmap, random_chain_forward(rmap, lane, 220.0, rng))
             s0 = rng.uniform(0.0, rmap.lanes[lane].length)
-        centre = path.at(s0)[0]
-        if min(float(np.linalg.norm(centre - t)) for t in taken) < 9.0:
+        centre = path.point_at(s0)
+        if _too_close(centre, taken):
             continue
         v_des = speed_profile(path, cfg.default_speed_limit, rng.uniform(0.7, 1.05), cfg.idm)
         k = int(np.clip(s0 // STEP_M, 0, len(v_des) - 1))
@@ -158,15 +186,18 @@ class _Draw:
     steps: int
 
 
-def _draw(rmap: RoadMap, rng: np.random.Generator, cfg: GeneratorConfig, maneuver: str | None) -> _Draw | None:
-    """Every random choice of a scene (all of the scene's draws from ``rng``), or None when it fails."""
+def draw_scene(rmap: RoadMap, rng: np.random.Generator, cfg: GeneratorConfig = GeneratorConfig(),
+               maneuver: str | None = None) -> _Draw | None:
+    """Every random choice of a scene (all of the scene's draws from ``rng``), or None when it fails; see
+    :func:`finish_scenes`."""
     cands = _candidates(rmap)
     if maneuver is None:
         names = [m for m in MANEUVERS if cands[m]]
         if not names:
             return None
         w = np.array([cfg.maneuver_weights.get(m, 0.0) for m in names]) + 1e-9
-        maneuver = names[int(rng.choice(len(names), p=w / w.sum()))]
+        p = w / w.sum()
+        maneuver = names[_choose(rng, _choice_cdf(p)) if (p >= 0).all() else int(rng.choice(len(names), p=p))]
     elif not cands.get(maneuver):
         return None
     v_nom = cfg.default_speed_limit * 0.9
@@ -209,8 +240,10 @@ def _assemble(map_ref: MapRef, token: str, d: _Draw, roll: Rollout) -> Scene | N
     frames = slice(anchor_step, anchor_step + TRACK_FRAMES)
     past = anchor_step - np.arange(PAST_FRAMES) * int(round(PAST_INTERVAL_S / DT))  # now, -0.5 s, ... (backwards)
     ids, types, sizes, poses, vels, past_poses, past_vels = [], [], [], [], [], [], []
+    both = np.r_[np.arange(frames.start, frames.stop), past]  # one path lookup for both (it is elementwise)
     for j, (veh, kind) in enumerate(agents, start=1):
-        axy, ah = veh.path.at(roll.s[frames, j])
+        bxy, bh = veh.path.at(roll.s[both, j])
+        axy, ah, pxy, ph = bxy[:TRACK_FRAMES], bh[:TRACK_FRAMES], bxy[TRACK_FRAMES:], bh[TRACK_FRAMES:]
         if np.min(np.linalg.norm(axy - pose0[:2], axis=1)) > 100.0:
             continue
         ids.append(f"agent{j}")
@@ -218,7 +251,6 @@ def _assemble(map_ref: MapRef, token: str, d: _Draw, roll: Rollout) -> Scene | N
         sizes.append((veh.length, veh.width))
         poses.append(np.column_stack([axy, ah]))
         vels.append(roll.v[frames, j][:, None] * np.column_stack([np.cos(ah), np.sin(ah)]))
-        pxy, ph = veh.path.at(roll.s[past, j])
         past_poses.append(np.column_stack([pxy, ph]))
         past_vels.append(roll.v[past, j][:, None] * np.column_stack([np.cos(ph), np.sin(ph)]))
     n = len(ids)
@@ -261,13 +293,20 @@ def generate_scenes(rmap: RoadMap, map_ref: MapRef, draws: list[tuple[str, np.ra
                     cfg: GeneratorConfig = GeneratorConfig(), maneuver: str | None = None) -> list[Scene | None]:
     """:func:`generate_scene` for each ``(token, rng)`` of ``draws``, simulated in one pass; the result
     at each position equals that call's (None where that draw fails)."""
-    planned = [_draw(rmap, rng, cfg, maneuver) for _, rng in draws]
+    planned = [draw_scene(rmap, rng, cfg, maneuver) for _, rng in draws]
+    return finish_scenes(map_ref, [t for t, _ in draws], planned, cfg)
+
+
+def finish_scenes(map_ref: MapRef, tokens: list[str], planned: list[_Draw | None],
+                  cfg: GeneratorConfig = GeneratorConfig()) -> list[Scene | None]:
+    """The scenes of :func:`draw_scene`'s draws (None where a draw failed, or its scene has a collision),
+    all simulated in one pass; each equals the scene simulated alone."""
     live = [k for k, d in enumerate(planned) if d is not None]
-    out: list[Scene | None] = [None] * len(draws)
+    out: list[Scene | None] = [None] * len(planned)
     if not live:
         return out
     steps = planned[live[0]].steps  # a function of cfg only
     rolls = simulate_many([[planned[k].ego] + [a for a, _ in planned[k].agents] for k in live], steps, DT, cfg.idm)
     for k, roll in zip(live, rolls):
-        out[k] = _assemble(map_ref, draws[k][0], planned[k], roll)
+        out[k] = _assemble(map_ref, tokens[k], planned[k], roll)
     return out

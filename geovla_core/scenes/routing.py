@@ -11,6 +11,7 @@ here rather than in ``maps/``.
 
 from __future__ import annotations
 
+import math
 import weakref
 from dataclasses import dataclass
 
@@ -56,6 +57,12 @@ class LanePath:
         dh = wrap_angle(self.heading[k + 1] - self.heading[k])
         h = wrap_angle(self.heading[k] + np.clip(f[..., 0], 0, 1) * dh)
         return p, h
+
+    def point_at(self, s: float) -> np.ndarray:
+        """``at(s)[0]`` for one arc length: the same arithmetic without the array overhead."""
+        k = min(max(math.floor(s / STEP_M), 0), len(self.points) - 2)
+        f = s / STEP_M - k
+        return self.points[k] * (1 - f) + self.points[k + 1] * f
 
     def lanes_between(self, s0: float, s1: float) -> list[str]:
         """Lane ids traversed between arc lengths ``s0`` and ``s1``, in order."""

@@ -92,7 +92,7 @@ def test_simulate_many_equals_one_group_at_a_time(load):
     rmap = load(MAPS[0])
     groups = []
     for j in range(6):
-        d = gen._draw(rmap, np.random.default_rng(j), GeneratorConfig(), None)
+        d = gen.draw_scene(rmap, np.random.default_rng(j), GeneratorConfig(), None)
         if d is not None:
             groups.append([d.ego] + [a for a, _ in d.agents])
     groups.append(groups[0][:1])
