@@ -162,14 +162,6 @@ class DrivableMap:
                 m.__dict__["rectangles"] = r  # where functools.cached_property keeps it
         return [m.rectangles for m in maps]
 
-    @functools.cached_property
-    def wanted_by_point(self) -> np.ndarray:
-        """``(6, n_polygons)``: which polygons matter for each of the six box points of
-        :func:`ego_areas_of_maps` (corners: lanes and drivable polygons; centre: on-route lanes; rear axle:
-        intersections)."""
-        corner = self.is_lane | self.is_drivable
-        return np.stack([corner, corner, corner, corner, self.is_route, self.is_intersection])
-
     def in_intersection(self, points: np.ndarray) -> np.ndarray:
         """``(...)`` bool: the point lies strictly inside an INTERSECTION polygon of the map."""
         if len(self.intersection_idx) == 0:
@@ -236,7 +228,7 @@ def _inside_rectangles(x: np.ndarray, y: np.ndarray, rect: np.ndarray) -> np.nda
 
 
 _BLOCK = 1 << 15  # elements per block of :func:`_inside_rectangles`
-_PAIR_BLOCK = 2048  # (window, polygon) pairs per block of :func:`ego_areas_of_maps`
+_BLOCK_POINTS = 2048 * 48  # (window, polygon) pairs times columns per block of :func:`ego_areas_of_maps`
 
 
 def _flags(n: int, idx: np.ndarray) -> np.ndarray:
@@ -245,7 +237,7 @@ def _flags(n: int, idx: np.ndarray) -> np.ndarray:
     return out
 
 
-_WINDOW_STEPS = 8  # boxes per bounding-box window of a proposal in :func:`ego_areas_of_maps`
+_WINDOW_STEPS = 14  # boxes per bounding-box window of a proposal in :func:`ego_areas_of_maps`
 # points per ego box in :func:`ego_areas_of_maps`: the five box points (FL, RL, RR, FR, centre), the rear axle
 _POINTS_PER_BOX = 6
 
@@ -268,55 +260,34 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
     shapes = [c.shape[:2] for c in coords]
     sizes = np.array([c.shape[0] for c in coords], dtype=np.int64)
     steps = coords[0].shape[1]
-    k = steps * _POINTS_PER_BOX  # points per proposal, box-major
-    pts = np.concatenate([np.concatenate(coords), np.concatenate(rear_axle)[..., None, :]], axis=-2)
-    pts = pts.reshape(-1, k, 2)
-    n_boxes = len(pts) * steps
+    n_boxes = int(sizes.sum()) * steps
     n_poly = np.array([len(m.geometries) for m in maps], dtype=np.int64)
     poly_off = np.cumsum(n_poly) - n_poly
     geoms = np.concatenate([m.geometries for m in maps])
     bounds = np.concatenate([m.bounds for m in maps]).reshape(-1, 4)
-    wanted = np.concatenate([m.wanted_by_point for m in maps], axis=1)  # (6, n_polygons)
+    rect = np.concatenate(DrivableMap.rectangles_of(maps))
+    win = _Windows.of(coords, rear_axle)
     # (window of a proposal, polygon of its scene) pairs whose bounding boxes meet, then (point, polygon)
     # pairs: the only pairs where the polygon can contain the point (the exact test follows, over all scenes
-    # at once). A window is _WINDOW_STEPS consecutive boxes: a tighter box than the whole proposal's, so
-    # far fewer (point, polygon) candidates where a proposal runs along many polygons
-    w = min(_WINDOW_STEPS, steps) * _POINTS_PER_BOX
-    n_win = -(-k // w)
-    padded = np.concatenate([pts, np.repeat(pts[:, -1:], n_win * w - k, axis=1)], axis=1)  # last point again
-    win = padded.reshape(len(pts) * n_win, w, 2)
-    real = (np.arange(n_win * w) < k).reshape(n_win, w)  # (window of a proposal, point): not padding
-    prop_map = np.repeat(np.arange(len(maps)), sizes * n_win)
+    # at once). A window is a few consecutive boxes: a tighter box than the whole proposal's, so far fewer
+    # (point, polygon) candidates where a proposal runs along many polygons
+    prop_map = np.repeat(np.arange(len(maps)), sizes * win.per_proposal)
     count = n_poly[prop_map]
-    pp = np.repeat(np.arange(len(win)), count)
+    pp = np.repeat(np.arange(len(win.x)), count)
     gg = poly_off[prop_map][pp] + (np.arange(len(pp)) - (np.cumsum(count) - count)[pp])
-    win_x, win_y = np.ascontiguousarray(win[..., 0]), np.ascontiguousarray(win[..., 1])  # rows gathered below
-    lo = np.stack([win_x.min(axis=1), win_y.min(axis=1)], axis=1)
-    hi = np.stack([win_x.max(axis=1), win_y.max(axis=1)], axis=1)
-    rect = np.concatenate(DrivableMap.rectangles_of(maps))
-    want = wanted.T[:, np.arange(w) % _POINTS_PER_BOX]  # (n_polygons, w): the polygon matters for the point
-    # in blocks of (window, polygon) pairs, so that the (pairs, w) temporaries and the exact tests' inputs stay
-    # in cache (for a whole chunk they are tens of MB); the blocks' hits, in order, are those of one pass
+    # the window's points a polygon matters for are one column range (centres, corners, rear axles): corners
+    # for lanes and drivable polygons, centres also for on-route lanes, rear axles also for intersections;
+    # the pairs grouped by range, in blocks whose temporaries stay in cache (for a chunk they are tens of MB)
+    ranges, range_of = _column_ranges(maps, win.boxes)
+    order = np.argsort(range_of[gg], kind="stable")
+    pp, gg = pp[order], gg[order]
+    ends = np.searchsorted(range_of[gg], np.arange(len(ranges) + 1))
     parts = []
-    for i in range(0, len(pp), _PAIR_BLOCK):
-        pb, gb = pp[i:i + _PAIR_BLOCK], gg[i:i + _PAIR_BLOCK]
-        b = bounds[gb]
-        meet = (b[:, 0] <= hi[pb, 0]) & (b[:, 2] >= lo[pb, 0]) & (b[:, 1] <= hi[pb, 1]) & (b[:, 3] >= lo[pb, 1])
-        pb, gb, b = pb[meet], gb[meet], b[meet]
-        if not len(pb):
-            continue
-        x, y = win_x[pb], win_y[pb]  # (pairs, w)
-        near = (x >= b[:, 0, None]) & (x <= b[:, 2, None]) & (y >= b[:, 1, None]) & (y <= b[:, 3, None])
-        near &= want[gb]
-        near &= real[pb % n_win]
-        near &= _inside_rectangles(x, y, rect[gb])  # the exact test only inside the polygon's vertex rectangle
-        pair, kk = np.nonzero(near)
-        if not len(pair):
-            continue
-        first_point = (pb // n_win) * k + (pb % n_win) * w  # of each pair's window, in box * 6 + which point
-        point_b, poly_b = first_point[pair] + kk, gb[pair]  # point = box * 6 + which point of the box
-        hit = shapely.contains_xy(geoms[poly_b], x[pair, kk], y[pair, kk])
-        parts.append((point_b[hit], poly_b[hit]))
+    for (c0, c1), start, stop in zip(ranges, ends[:-1], ends[1:]):
+        block = max(1, _BLOCK_POINTS // max(c1 - c0, 1))
+        for i in range(start, stop, block) if c1 > c0 else ():
+            parts.append(win.hits(pp[i:min(i + block, stop)], gg[i:min(i + block, stop)], c0, c1, bounds, rect, geoms))
+    parts = [q for q in parts if len(q[0])]
     if parts:
         point_idx, poly_idx = (np.concatenate(v) for v in zip(*parts))
     else:
@@ -351,6 +322,75 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
         out_i.append(in_inter[start:start + b * t].reshape(b, t))
         start += b * t
     return out_a, out_i
+
+
+@dataclass
+class _Windows:
+    """Every proposal's boxes in windows of :data:`_WINDOW_STEPS` boxes (the last one padded with the last box):
+    per window, x and y of its points (centres first, then the corners box by box, then the rear axles, so that
+    the points a polygon matters for are one column range) and their bounding box."""
+
+    x: np.ndarray  # (windows, 6 * boxes)
+    y: np.ndarray
+    lo: np.ndarray  # (windows, 2) min x, y
+    hi: np.ndarray
+    real: np.ndarray  # (window of a proposal, column): not padding
+    col_box: np.ndarray  # per column: its box in the window
+    col_which: np.ndarray  # per column: which point of its box
+    boxes: int  # per window
+    per_proposal: int  # windows
+    steps: int  # boxes per proposal
+
+    @classmethod
+    def of(cls, coords: list[np.ndarray], rear_axle: list[np.ndarray]) -> _Windows:
+        steps = coords[0].shape[1]
+        wb = min(_WINDOW_STEPS, steps)
+        n_win = -(-steps // wb)
+        boxes = np.concatenate([np.concatenate(coords), np.concatenate(rear_axle)[..., None, :]], axis=-2)
+        if n_win * wb > steps:
+            boxes = np.concatenate([boxes, np.repeat(boxes[:, -1:], n_win * wb - steps, axis=1)], axis=1)
+        boxes = boxes.reshape(-1, wb, _POINTS_PER_BOX, 2)
+        points = np.concatenate([boxes[:, :, CENTER], boxes[:, :, :4].reshape(len(boxes), 4 * wb, 2),
+                                 boxes[:, :, _POINTS_PER_BOX - 1]], axis=1)
+        x, y = np.ascontiguousarray(points[..., 0]), np.ascontiguousarray(points[..., 1])  # rows gathered below
+        col_box = np.concatenate([np.arange(wb), np.repeat(np.arange(wb), 4), np.arange(wb)])
+        col_which = np.concatenate([np.full(wb, CENTER), np.tile(np.arange(4), wb), np.full(wb, _POINTS_PER_BOX - 1)])
+        real = np.arange(n_win)[:, None] * wb + col_box[None] < steps
+        lo = np.stack([x.min(axis=1), y.min(axis=1)], axis=1)
+        hi = np.stack([x.max(axis=1), y.max(axis=1)], axis=1)
+        return cls(x, y, lo, hi, real, col_box, col_which, wb, n_win, steps)
+
+    def hits(self, pb: np.ndarray, gb: np.ndarray, c0: int, c1: int, bounds: np.ndarray, rect: np.ndarray,
+             geoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(point, polygon) hits among columns ``c0:c1`` of windows ``pb`` against polygons ``gb``; a point is
+        ``box * 6 + which point of the box``."""
+        b = bounds[gb]
+        meet = ((b[:, 0] <= self.hi[pb, 0]) & (b[:, 2] >= self.lo[pb, 0]) & (b[:, 1] <= self.hi[pb, 1])
+                & (b[:, 3] >= self.lo[pb, 1]))
+        pb, gb, b = pb[meet], gb[meet], b[meet]
+        x, y = self.x[pb, c0:c1], self.y[pb, c0:c1]  # (pairs, columns)
+        near = (x >= b[:, 0, None]) & (x <= b[:, 2, None]) & (y >= b[:, 1, None]) & (y <= b[:, 3, None])
+        near &= self.real[pb % self.per_proposal, c0:c1]
+        near &= _inside_rectangles(x, y, rect[gb])  # the exact test only inside the polygon's vertex rectangle
+        pair, kk = np.nonzero(near)
+        if not len(pair):
+            return pair, pair
+        col, win = kk + c0, pb[pair]
+        box = (win // self.per_proposal) * self.steps + (win % self.per_proposal) * self.boxes + self.col_box[col]
+        hit = shapely.contains_xy(geoms[gb[pair]], x[pair, kk], y[pair, kk])
+        return (box * _POINTS_PER_BOX + self.col_which[col])[hit], gb[pair][hit]
+
+
+def _column_ranges(maps: list[DrivableMap], wb: int) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """The column ranges of :class:`_Windows` that polygons are tested against (plain: corners; on-route lane:
+    centres and corners; intersection: corners and rear axles; the last, empty: unused), and each polygon's
+    range. A hit the flags do not use (say, a centre in an intersection) is ignored by the reduction."""
+    lane, drv, route, inter = (np.concatenate([getattr(m, f) for m in maps])
+                               for f in ("is_lane", "is_drivable", "is_route", "is_intersection"))
+    ranges = [(wb, 5 * wb), (0, 5 * wb), (wb, 6 * wb), (0, 6 * wb), (0, 0)]
+    range_of = route.astype(np.int64) + 2 * inter
+    range_of[~(lane | drv | route | inter)] = len(ranges) - 1
+    return ranges, range_of
 
 
 def _polygons(polys: list[MapPolygon]) -> np.ndarray:
