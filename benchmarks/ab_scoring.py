@@ -37,9 +37,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_pdms  # noqa: E402
 
 
-def load_old(rev: str, rel: str):
+def load_old(rev: str, rel: str, loaded: dict | None = None):
     """``geovla_core/<rel>`` at ``rev`` (or ``<rev>/<rel>`` where ``rev`` is a directory: a variant under
-    test) as module ``geovla_core.<pkg>._ab_old_<name>``."""
+    test) as module ``geovla_core.<pkg>._ab_old_<name>``. ``loaded``: ``{module name: old module}`` of those
+    loaded before it, which its imports then get (a name removed since ``rev`` still imports)."""
     if Path(rev).is_dir():
         src = (Path(rev) / rel).read_text()
     else:
@@ -52,7 +53,12 @@ def load_old(rev: str, rel: str):
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
-    spec.loader.exec_module(mod)
+    saved = {k: sys.modules.get(k) for k in loaded or {}}
+    sys.modules.update(loaded or {})
+    try:
+        spec.loader.exec_module(mod)
+    finally:
+        sys.modules.update(saved)
     return mod
 
 
@@ -61,14 +67,19 @@ class Swap:
 
     def __init__(self, pairs: list[tuple[object, object]]):
         self.sites = []  # (module, attribute, new object, old object)
+        objs = {}
         for new_mod, old_mod in pairs:
-            objs = {id(v): (v, getattr(old_mod, k)) for k, v in vars(new_mod).items()
-                    if callable(v) and getattr(v, "__module__", None) == new_mod.__name__ and hasattr(old_mod, k)}
-            for m in list(sys.modules.values()):
-                if getattr(m, "__name__", "").startswith("geovla_core") and "._ab_old_" not in m.__name__:
-                    for k, v in list(vars(m).items()):
-                        if id(v) in objs:
-                            self.sites.append((m, k, *objs[id(v)]))
+            objs.update({id(v): (v, getattr(old_mod, k)) for k, v in vars(new_mod).items()
+                         if callable(v) and getattr(v, "__module__", None) == new_mod.__name__ and hasattr(old_mod, k)})
+        for m in list(sys.modules.values()):
+            if getattr(m, "__name__", "").startswith("geovla_core") and "._ab_old_" not in m.__name__:
+                for k, v in list(vars(m).items()):
+                    if id(v) in objs:
+                        self.sites.append((m, k, *objs[id(v)]))
+        for _, old_mod in pairs:  # the old modules' imports of each other (resolved to this tree's): old for good
+            for k, v in list(vars(old_mod).items()):
+                if id(v) in objs:
+                    setattr(old_mod, k, objs[id(v)][1])
 
     def use(self, old: bool) -> None:
         for m, k, new, prev in self.sites:
@@ -148,7 +159,8 @@ def run_fresh(scenes, preds, workers: int) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rev", default="main", help="git revision of A, or a directory holding A's files (scoring/...)")
-    ap.add_argument("--modules", default="scoring/drivable.py,scoring/simulation.py")
+    ap.add_argument("--modules", default="scoring/drivable.py,scoring/simulation.py",
+                    help="comma-separated, each before the modules that import it")
     ap.add_argument("--check", type=int, default=300, help="cold scenes compared bit for bit (0: skip)")
     ap.add_argument("--inproc", type=int, default=240, help="cold scenes of the in-process runs (0: skip)")
     ap.add_argument("--inproc-given", type=int, default=0,
@@ -169,10 +181,11 @@ def main() -> None:
     import geovla_core.scoring.engine  # noqa: F401
     import geovla_core.scoring.reference_planner  # noqa: F401
 
-    pairs = []
-    for rel in [m.strip() for m in args.modules.split(",") if m.strip()]:
+    pairs, loaded = [], {}
+    for rel in [m.strip() for m in args.modules.split(",") if m.strip()]:  # a module before those importing it
         new = importlib.import_module("geovla_core." + rel[:-3].replace("/", "."))
-        pairs.append((new, load_old(args.rev, rel)))
+        pairs.append((new, load_old(args.rev, rel, loaded)))
+        loaded[new.__name__] = pairs[-1][1]
     swap = Swap(pairs)
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} CPUs); "
           f"A = {args.modules} at {args.rev}, B = this tree; {len(swap.sites)} bindings swapped")
