@@ -13,7 +13,7 @@ beside the current one. Printed:
   Python process (``--repeat`` times, baseline and current alternating; medians and ranges): wall s, CPU s
   (process + children, user + system) and the ratios, and whether the two datasets are byte-identical
   (``scenes.jsonl``, ``manifest.json``, every image);
-* the ``geovla scenes build`` command itself (same arguments), wall and CPU;
+* the ``geovla scenes build`` command itself (same arguments, ``--repeat`` times), wall and CPU;
 * the load average before and after, since the machine may be shared.
 """
 
@@ -189,6 +189,7 @@ def main() -> None:
     for _ in range(args.repeat):  # alternating, so that a change of load hits both alike
         for label, pkg in (("baseline", BASE_PKG), ("current", "geovla_core.scenes")):
             out = work / label
+            shutil.rmtree(out, ignore_errors=True)  # each build into a new folder (no old dataset to remove)
             rows[label].append(timed([sys.executable, "-c", RUNNER, pkg, str(out), str(args.n), str(args.workers),
                                       str(base_dir)]))
     same, how = same_dataset(work / "baseline", work / "current")
@@ -205,9 +206,15 @@ def main() -> None:
         geovla = shutil.which("geovla") or str(Path(sys.executable).with_name("geovla"))
         cmd = [geovla, "scenes", "build", "--n", str(args.n), "--workers", str(args.workers), "--out",
                str(work / "cli"), "--overwrite"]
-        w, c = timed(cmd)
-        print(f"geovla scenes build --n {args.n} --workers {args.workers}: {w:.1f} s wall, {c:.1f} s CPU "
-              f"(goal: 2000 scenes < 20 s wall on 2 cores)")
+        runs = []
+        for _ in range(args.repeat):
+            shutil.rmtree(work / "cli", ignore_errors=True)
+            runs.append(timed(cmd) + (os.getloadavg()[0],))
+        w, c = float(np.median([r[0] for r in runs])), float(np.median([r[1] for r in runs]))
+        each = "; ".join(f"{r[0]:.1f} s / {r[1]:.1f} CPU-s at load {r[2]:.2f}" for r in runs)
+        print(f"geovla scenes build --n {args.n} --workers {args.workers}: {w:.1f} s wall, {c:.1f} s CPU"
+              + (f" (median of {len(runs)}: {each})" if len(runs) > 1 else "")
+              + " (goal: 2000 scenes < 20 s wall on 2 cores)")
     load1 = os.getloadavg()
     print(f"load average after: {load1[0]:.2f} (1 min); datasets in {work}" if args.keep else
           f"load average after: {load1[0]:.2f} (1 min)")
