@@ -13,7 +13,9 @@ on persistent worker processes when ``workers > 1`` or on Ray (:mod:`geovla_core
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import gc
 import itertools
 import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -313,6 +315,22 @@ def _worker(args: tuple) -> list[SceneScore]:
     return _without_states(_on_scoring_thread(score_chunk, jobs, cache_dir, planner, memo=memo), keep_states)
 
 
+@contextlib.contextmanager
+def _existing_objects_frozen():
+    """Leave the objects that exist when a ``score()`` call starts (the loaded scenes, the caller's data) out
+    of the garbage collections the call triggers: a full collection walks every tracked object (0.12 s with
+    960 scenes loaded, over a tenth of scoring them), and scoring makes no garbage of them. Not where objects
+    are frozen already (a forked worker): ``gc.unfreeze()`` would undo that freeze too."""
+    if gc.get_freeze_count():
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 class PDMScorer:
     """NAVSIM v1.1 PDMS. ``workers``: processes (1 = in process); ``cache_dir``: on-disk reference cache
     for this dataset; ``chunk_size``: scenes simulated per batch; ``progress``: show a tqdm bar;
@@ -376,8 +394,17 @@ class PDMScorer:
         if unknown:
             raise PredictionError(f"{len(unknown)} prediction(s) name unknown scene tokens, e.g. {unknown[:5]}")
         jobs = [_Job(s, predictions.get(s.token)) for s in scene_list]
-        out: list[SceneScore] = []
         bar = _progress(len(jobs), self.progress)
+        with _existing_objects_frozen():
+            out = self._score_jobs(jobs, bar)
+        bar.close()
+        if not self.keep_states:
+            for s in out:
+                s.details.pop("simulated_states", None)
+        return PDMSResult(out)
+
+    def _score_jobs(self, jobs: list[_Job], bar) -> list[SceneScore]:
+        out: list[SceneScore] = []
         ex = self.executor
         in_process = isinstance(ex, LocalExecutor) and (ex.workers == 1 or _work(jobs) <= self.chunk_size)
         if in_process:
@@ -385,26 +412,22 @@ class PDMScorer:
                 chunk = jobs[i:i + self.chunk_size]
                 out.extend(score_chunk(chunk, self.cache_dir, self.planner, memo=self._memo))
                 bar.update(len(chunk))
-        else:
-            bounds = _balanced_chunks(len(jobs), self.chunk_size, getattr(ex, "workers", 1))
-            call = None
-            if isinstance(ex, LocalExecutor) and ex.forks_next_map(len(bounds)):
-                call = next(_CALLS)
-                _INHERITED[call] = jobs  # the workers fork at the first submit and inherit the scenes
-            chunks = [_Inherited(call, a, b) if call is not None else jobs[a:b] for a, b in bounds]
-            tasks = [(c, self.cache_dir, self.planner, self.keep_states) for c in chunks]
-            here = {"here": functools.partial(_score_here, memo=self._memo)} if isinstance(ex, LocalExecutor) else {}
-            try:
-                for res in ex.map(_worker, tasks, **here):
-                    out.extend(res)
-                    bar.update(len(res))
-            finally:
-                _INHERITED.pop(call, None)
-        bar.close()
-        if not self.keep_states:
-            for s in out:
-                s.details.pop("simulated_states", None)
-        return PDMSResult(out)
+            return out
+        bounds = _balanced_chunks(len(jobs), self.chunk_size, getattr(ex, "workers", 1))
+        call = None
+        if isinstance(ex, LocalExecutor) and ex.forks_next_map(len(bounds)):
+            call = next(_CALLS)
+            _INHERITED[call] = jobs  # the workers fork at the first submit and inherit the scenes
+        chunks = [_Inherited(call, a, b) if call is not None else jobs[a:b] for a, b in bounds]
+        tasks = [(c, self.cache_dir, self.planner, self.keep_states) for c in chunks]
+        here = {"here": functools.partial(_score_here, memo=self._memo)} if isinstance(ex, LocalExecutor) else {}
+        try:
+            for res in ex.map(_worker, tasks, **here):
+                out.extend(res)
+                bar.update(len(res))
+        finally:
+            _INHERITED.pop(call, None)
+        return out
 
     def score_scene(self, scene: ScoringScene, prediction: Any) -> SceneScore:
         """One scene (in process)."""
