@@ -79,8 +79,15 @@ def _fit_curvature(heading_disp: np.ndarray, velocity: np.ndarray, dt: float, pe
     return x[:, 0], x[:, 1:]
 
 
+_FIT_BLOCK = 128  # proposals per least-squares batch: their design matrices stay in cache (a chunk's: ~50 MB)
+
+
 def velocity_curvature_profiles(poses: np.ndarray, dt: float = C.DT) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares velocity (B, N-1) and curvature (B, N-1) profiles of ``(B, N, 3)`` poses."""
+    """Least-squares velocity (B, N-1) and curvature (B, N-1) profiles of ``(B, N, 3)`` poses (rows are
+    independent: fitted in blocks of :data:`_FIT_BLOCK`)."""
+    if len(poses) > _FIT_BLOCK:
+        parts = [velocity_curvature_profiles(poses[i:i + _FIT_BLOCK], dt) for i in range(0, len(poses), _FIT_BLOCK)]
+        return np.concatenate([v for v, _ in parts]), np.concatenate([k for _, k in parts])
     diff = np.diff(poses, axis=1)
     xy_disp, heading_disp = diff[..., :2], normalize_angle(diff[..., 2])
     v0, accel = _fit_velocity(xy_disp, poses[:, :-1, 2], dt, C.JERK_PENALTY)
