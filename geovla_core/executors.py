@@ -89,6 +89,7 @@ class LocalExecutor(Executor):
         self.caller_share = caller_share
         self._pools: list[ProcessPoolExecutor] = []
         self._pid = os.getpid()
+        self.generation = 0  # counts the starts of worker processes: a caller can tell they are the same ones
 
     @property
     def processes(self) -> int:
@@ -102,6 +103,7 @@ class LocalExecutor(Executor):
             self.close()
         if not self._pools:
             self._pid = os.getpid()
+            self.generation += 1
             ctx = _mp_context()
             if self.affinity:
                 self._pools = [ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_start)

@@ -292,9 +292,8 @@ def _on_scoring_thread(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Any
 
 def _score_here(args: tuple, memo: dict) -> list[SceneScore]:
     """A chunk the scoring process runs itself (its share beside the workers), with the scorer's memo."""
-    jobs, cache_dir, planner, keep_states = args
-    if isinstance(jobs, _Inherited):
-        jobs = _INHERITED[jobs.call][jobs.start:jobs.stop]
+    chunk, _, cache_dir, planner, keep_states = args
+    jobs = _INHERITED[chunk.call][chunk.start:chunk.stop] if isinstance(chunk, _Inherited) else chunk
     return _without_states(_on_scoring_thread(score_chunk, jobs, cache_dir, planner, memo=memo), keep_states)
 
 
@@ -305,12 +304,18 @@ def _without_states(out: list[SceneScore], keep_states: bool) -> list[SceneScore
     return out
 
 
-def _worker(args: tuple) -> list[SceneScore]:
-    jobs, cache_dir, planner, keep_states = args
-    if isinstance(jobs, _Inherited):
-        jobs = _INHERITED[jobs.call][jobs.start:jobs.stop]
-    else:  # workers already running: scenes inherited at the fork are no longer needed here
+def _worker_jobs(chunk: _Inherited | list[_Job], predictions: list | None) -> list[_Job]:
+    """A worker's jobs: shipped, or inherited at the fork (with this call's ``predictions`` where given)."""
+    if not isinstance(chunk, _Inherited):  # other scenes: those inherited at the fork are no longer needed
         _INHERITED.clear()
+        return chunk
+    jobs = _INHERITED[chunk.call][chunk.start:chunk.stop]
+    return jobs if predictions is None else [_Job(j.scene, p) for j, p in zip(jobs, predictions)]
+
+
+def _worker(args: tuple) -> list[SceneScore]:
+    chunk, predictions, cache_dir, planner, keep_states = args
+    jobs = _worker_jobs(chunk, predictions)
     memo = _WORKER_MEMOS.setdefault(repr(planner), {})
     return _without_states(_on_scoring_thread(score_chunk, jobs, cache_dir, planner, memo=memo), keep_states)
 
@@ -356,6 +361,7 @@ class PDMScorer:
         self.planner = planner or ReferencePlannerConfig()
         self.keep_states = keep_states
         self._memo: dict = {}
+        self._forked: tuple | None = None  # (executor generation, call, scenes) the running workers inherited
         self._owns_executor = not isinstance(executor, Executor)
         self._executor_spec = executor
         self._executor: Executor | None = executor if isinstance(executor, Executor) else None
@@ -370,6 +376,7 @@ class PDMScorer:
 
     def close(self) -> None:
         """Stop the worker processes (a later ``score()`` starts new ones)."""
+        self._forked = None
         if self._owns_executor and self._executor is not None:
             self._executor.close()
             if self._executor_spec is None or self._executor_spec == "local":
@@ -414,20 +421,39 @@ class PDMScorer:
                 bar.update(len(chunk))
             return out
         bounds = _balanced_chunks(len(jobs), self.chunk_size, getattr(ex, "workers", 1))
-        call = None
-        if isinstance(ex, LocalExecutor) and ex.forks_next_map(len(bounds)):
-            call = next(_CALLS)
-            _INHERITED[call] = jobs  # the workers fork at the first submit and inherit the scenes
+        call, reuse = self._inherited_call(ex, jobs, len(bounds))
+        if call is not None:
+            _INHERITED[call] = jobs  # forking workers inherit the scenes; this process's share reads them here
         chunks = [_Inherited(call, a, b) if call is not None else jobs[a:b] for a, b in bounds]
-        tasks = [(c, self.cache_dir, self.planner, self.keep_states) for c in chunks]
+        tasks = [(c, [j.prediction for j in jobs[a:b]] if reuse else None, self.cache_dir, self.planner,
+                  self.keep_states) for c, (a, b) in zip(chunks, bounds)]
         here = {"here": functools.partial(_score_here, memo=self._memo)} if isinstance(ex, LocalExecutor) else {}
         try:
-            for res in ex.map(_worker, tasks, **here):
+            results = ex.map(_worker, tasks, **here)
+            # what the workers now hold: shipped chunks make them drop what they inherited
+            self._forked = None if call is None else (ex.generation, call, [j.scene for j in jobs])
+            for res in results:
                 out.extend(res)
                 bar.update(len(res))
         finally:
             _INHERITED.pop(call, None)
         return out
+
+    def _inherited_call(self, ex: Executor, jobs: list[_Job], n_chunks: int) -> tuple[int | None, bool]:
+        """``(call, reuse)``: the call whose jobs the workers hold from their fork, or None (ship the chunks).
+        A new call where this call forks them; the fork's call again (``reuse``: only this call's predictions
+        are shipped) where the workers that forked then are still running and these are the very scene
+        objects they inherited, as when the same scenes are scored again with new predictions."""
+        if not isinstance(ex, LocalExecutor):
+            return None, False
+        if ex.forks_next_map(n_chunks):
+            return next(_CALLS), False
+        if not self._owns_executor:  # a caller's executor: other users may have had its workers drop them
+            return None, False
+        generation, call, scenes = self._forked or (None, None, [])
+        same = (generation == ex.generation and len(scenes) == len(jobs)
+                and all(a is j.scene for a, j in zip(scenes, jobs)))
+        return (call, True) if same else (None, False)
 
     def score_scene(self, scene: ScoringScene, prediction: Any) -> SceneScore:
         """One scene (in process)."""

@@ -53,12 +53,41 @@ def test_fresh_workers_inherit_the_scenes_and_score_as_in_process(scenes_preds, 
         # workers=2: this process scores every other chunk itself beside one worker process
         assert not scorer.executor.forks_next_map(2) and len(scorer.executor.worker_pids()) == 1
         shipped.clear()
-        second = scorer.score(scenes, bad)  # running workers: pickled chunks
+        copies = [dataclasses.replace(s) for s in scenes]  # other scene objects: pickled chunks
+        second = scorer.score(copies, bad)
         assert shipped and all(isinstance(c, list) for c in shipped)
     _same(alone, first)
     _same(alone, second)
     assert pdms._balanced_chunks(25, 4, 2)[1:3] == [(3, 6), (6, 9)]
     assert [s.token for s in first.scenes if not s.valid] == [scenes[4].token, scenes[7].token]
+
+
+def test_the_same_scenes_again_reach_running_workers_as_slices_with_only_the_new_predictions(scenes_preds,
+                                                                                              monkeypatch):
+    scenes, preds = scenes_preds
+    moved = {t: {"poses": [[x + 0.5, y, h] for x, y, h in p["poses"]], "interval_length": p["interval_length"]}
+             for t, p in preds.items()}
+    moved[scenes[4].token] = {"poses": [[1e300, 1e300, 0.0]] * 8, "interval_length": 0.5}  # the worker's chunk 1
+    tasks_seen = []
+    real_map = LocalExecutor.map
+    monkeypatch.setattr(LocalExecutor, "map", lambda self, fn, tasks, **kw: tasks_seen.append(tasks)
+                        or real_map(self, fn, tasks, **kw))
+    with PDMScorer(workers=2, chunk_size=4) as scorer:
+        first = scorer.score(scenes, preds)
+        again = scorer.score(scenes, moved)  # the very scene objects the worker inherited, new predictions
+        copies = scorer.score([dataclasses.replace(s) for s in scenes], moved)
+        last = scorer.score(scenes, moved)  # the worker dropped what it inherited when copies came
+    fork, reuse, shipped, after = tasks_seen
+    assert all(isinstance(t[0], pdms._Inherited) and t[1] is None for t in fork)
+    assert [t[0] for t in reuse] == [t[0] for t in fork]  # the fork's slices again ...
+    assert [t[1] for t in reuse] == [[moved[s.token] for s in scenes[c.start:c.stop]] for c, *_ in fork]  # ... and predictions
+    assert all(isinstance(t[0], list) and t[1] is None for t in shipped + after)
+    _same(PDMScorer(chunk_size=4).score(scenes, preds), first)
+    alone = PDMScorer(chunk_size=4).score(scenes, moved)
+    for r in (again, copies, last):
+        _same(alone, r)
+    assert [s.token for s in again.scenes if not s.valid] == [scenes[4].token]
+    assert any(a.score != b.score for a, b in zip(first.scenes, again.scenes) if b.valid)  # new predictions scored
 
 
 def _killed(args):
