@@ -118,14 +118,17 @@ def stages(base, draws: int) -> None:
         bbuild.render_scene(warm, bm, camb)
         bgen.generate_scene(bm, ref, "warm", np.random.default_rng(99))
         t0 = time.process_time()
-        old = []
-        for j in idx:  # the baseline builder's loop: one draw after another until one succeeds
-            for attempt in range(bbuild.MAX_ATTEMPTS):
-                rng = np.random.default_rng(np.random.SeedSequence([0, key, j, attempt]))
-                sc = bgen.generate_scene(bm, ref, f"{p.stem}-gen-{j:06d}", rng)
-                if sc is not None:
-                    old.append(sc)
-                    break
+        if hasattr(bbuild, "_generated"):  # the baseline builder's own chunk function
+            old = bbuild._generated(bm, ref, p.stem, 0, idx, bgen.GeneratorConfig(), "")
+        else:  # a builder before it: one draw after another until one succeeds
+            old = []
+            for j in idx:
+                for attempt in range(bbuild.MAX_ATTEMPTS):
+                    rng = np.random.default_rng(np.random.SeedSequence([0, key, j, attempt]))
+                    sc = bgen.generate_scene(bm, ref, f"{p.stem}-gen-{j:06d}", rng)
+                    if sc is not None:
+                        old.append(sc)
+                        break
         t1 = time.process_time()
         new = _generated(m, ref, p.stem, 0, idx, GeneratorConfig(), "")
         t2 = time.process_time()

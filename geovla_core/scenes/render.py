@@ -136,12 +136,16 @@ def _ray_boxes(cam: Camera, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.nd
     t1 = np.where(np.isnan(t1), -np.inf, t1)
     t2 = np.where(np.isnan(t2), np.inf, t2)
     tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
-    t_near, t_far = tmin.max(axis=1), tmax.min(axis=1)
+    # per pair over the 3 axes, column by column (a reduction along numpy's short last axis is ~20x slower)
+    t_near = np.maximum(np.maximum(tmin[:, 0], tmin[:, 1]), tmin[:, 2])
+    t_far = np.minimum(np.minimum(tmax[:, 0], tmax[:, 1]), tmax[:, 2])
     hit = (t_near <= t_far) & (t_near > 1e-6)
     hits = np.flatnonzero(hit)
     if not len(hits):
         return t_best, k_best, face_best
-    t, face, idx, bm = t_near[hits], np.argmax(tmin[hits], axis=1), idx[hits], bm[hits]
+    tx, ty, tz = tmin[hits, 0], tmin[hits, 1], tmin[hits, 2]
+    face = np.where((tx >= ty) & (tx >= tz), 0, np.where(ty >= tz, 1, 2))  # argmax: the first axis of the maximum
+    t, idx, bm = t_near[hits], idx[hits], bm[hits]
     order = np.lexsort((bm, t, idx))  # per ray: nearest first, then the lowest box index
     idx_o = idx[order]
     first = order[np.flatnonzero(np.r_[True, idx_o[1:] != idx_o[:-1]])]
