@@ -109,7 +109,8 @@ class LocalExecutor(Executor):
                 self._pools = [ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_worker_start)
                                for _ in range(self.processes)]
             else:
-                self._pools = [ProcessPoolExecutor(max_workers=self.processes, mp_context=ctx, initializer=_worker_start)]
+                self._pools = [ProcessPoolExecutor(max_workers=self.processes, mp_context=ctx,
+                                                   initializer=_worker_start)]
         return self._pools
 
     def _pool_of(self, i: int, pools: list[ProcessPoolExecutor]) -> ProcessPoolExecutor | None:

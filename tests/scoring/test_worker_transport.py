@@ -80,7 +80,8 @@ def test_the_same_scenes_again_reach_running_workers_as_slices_with_only_the_new
     fork, reuse, shipped, after = tasks_seen
     assert all(isinstance(t[0], pdms._Inherited) and t[1] is None for t in fork)
     assert [t[0] for t in reuse] == [t[0] for t in fork]  # the fork's slices again ...
-    assert [t[1] for t in reuse] == [[moved[s.token] for s in scenes[c.start:c.stop]] for c, *_ in fork]  # ... and predictions
+    # ... with this call's predictions
+    assert [t[1] for t in reuse] == [[moved[s.token] for s in scenes[c.start:c.stop]] for c, *_ in fork]
     assert all(isinstance(t[0], list) and t[1] is None for t in shipped + after)
     _same(PDMScorer(chunk_size=4).score(scenes, preds), first)
     alone = PDMScorer(chunk_size=4).score(scenes, moved)
