@@ -7,14 +7,16 @@ Printed, all measured in this process (compare ratios; absolute rates move with 
 which is printed too):
 
 * the fixture match count: scenes whose seven metrics (NC, DAC, DDC, TTC, C, EP, PDMS) all equal
-  NAVSIM's own scorer's, through the same batch scorer that is timed, in process and on worker processes;
+  NAVSIM's own scorer's, through the same batch scorer that is timed, in process and with a worker process;
 * scenes/s for the given-reference path (reference trajectories given, as a NAVSIM metric cache gives
   them) and the cold path (no reference: the built-in PDM-Closed runs first), each for the baseline (one
-  scene at a time, in process), the batched scorer with 1 worker, and with 2 worker processes (first
-  call of a fresh scorer, pool start included; second call on the same scorer, workers and their memo
-  of each scene's reference metrics warm, so that row does less work per scene), with the ratio to the baseline and to NAVSIM's recorded 0.05 s per scene on one core (20/s);
+  scene at a time, in process), the batched scorer in 1 process, and with ``--workers 2`` (2 processes:
+  this one scores one share of the chunks, a forked worker the other; first call of a fresh scorer, the
+  worker's start included; second call on the same scorer, the worker and the memos of each scene's
+  reference metrics warm, so that row does less work per scene), with the ratio to the baseline and to
+  NAVSIM's recorded 0.05 s per scene on one core (20/s);
 * scenes per CPU-second (this process and its worker processes together; load-independent, unlike wall
-  time): on N idle cores a row with N workers runs at up to N times its CPU rate;
+  time): on N idle cores a row with N processes runs at up to N times its CPU rate;
 * the scorer's peak RSS for 10,000 given-reference scenes, in a fresh process (``--rss-scenes``).
 """
 
@@ -131,8 +133,8 @@ def rates(n: int, cold: bool, workers: int) -> list[tuple[str, tuple[float, floa
     rows = [("baseline: one scene at a time, in process", timed(PDMScorer(chunk_size=1), scenes, preds)),
             ("batched, 1 process", timed(PDMScorer(), scenes, preds))]
     with PDMScorer(workers=workers) as scorer:
-        rows.append((f"batched, {workers} workers, fresh scorer (pool start incl.)", timed(scorer, scenes, preds)))
-        rows.append((f"batched, {workers} workers, same scorer again (warm)", timed(scorer, scenes, preds)))
+        rows.append((f"batched, {workers} processes, fresh scorer (pool start incl.)", timed(scorer, scenes, preds)))
+        rows.append((f"batched, {workers} processes, same scorer again (warm)", timed(scorer, scenes, preds)))
     return rows
 
 
@@ -191,7 +193,7 @@ def main() -> None:
     ok, total = fixture_matches()
     ok_w, _ = fixture_matches(args.workers)
     print(f"NAVSIM fixtures: {ok}/{total} scenes with all 7 metrics identical to NAVSIM v1.1's scorer "
-          f"(in process; {ok_w}/{total} through {args.workers} worker processes)")
+          f"(in process; {ok_w}/{total} with --workers {args.workers}: this process and {args.workers - 1} worker process(es))")
     navsim = 1.0 / NAVSIM_S_PER_SCENE
     print(f"\n{'path / configuration':<62}{'scenes/s':>10}{'x baseline':>12}{'x NAVSIM':>10}{'scenes/CPU-s':>14}")
     print(f"{'NAVSIM v1.1 pdm_score (recorded 0.05 s/scene, 1 core)':<62}{navsim:10.1f}{'':>12}{1.0:10.1f}{navsim:14.1f}")
