@@ -246,7 +246,7 @@ def render_front(
         on_line, code = layers.lines.classify(xy, 0.5 * foot, cells)
         lab_g[on_line] = code[on_line]
     labels[g] = lab_g
-    rgb[g] = tab.ground_rgb[lab_g.astype(np.intp) * len(g) + np.arange(len(g))]
+    rgb[g] = np.take(tab.ground_rgb, lab_g.astype(np.intp) * len(g) + np.arange(len(g)), axis=0)  # take: ~1.5x indexing
 
     if boxes is not None and len(boxes.headings):
         t_box, k, face = _ray_boxes(cam, boxes)
