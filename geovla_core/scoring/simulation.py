@@ -8,6 +8,8 @@ the initial ego state (including steering angle and accelerations) seeds the sim
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from . import constants as C
@@ -31,15 +33,15 @@ def normalize_angle(a: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sin(a), np.cos(a))
 
 
-def _solve_normal(a: np.ndarray, penalty: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """``x = (A^T A + P)^-1 A^T y`` per batch row.
+def _scales(m: int, dt: float) -> np.ndarray:
+    """Per unknown of a fit (the initial value, then m - 1 rates): its factor in every pose step it moves."""
+    s = np.full(m, dt**2)
+    s[0] = dt
+    return s
 
-    NAVSIM forms ``pinv(A^T A + P) @ A^T`` with ``einsum`` and applies it to ``y``; the normal matrix is
-    symmetric positive definite (the penalties make it so), so a batched LU solve of the right-hand side
-    ``A^T y`` gives the same least-squares solution several times faster (states agree to ~1e-12).
-    """
-    at = a.transpose(0, 2, 1)
-    return np.linalg.solve(at @ a + penalty, (at @ y[..., None]))[..., 0]
+
+def _reverse_cumsum(x: np.ndarray) -> np.ndarray:
+    return np.cumsum(x[..., ::-1], axis=-1)[..., ::-1]
 
 
 def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndarray:
@@ -47,15 +49,13 @@ def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndar
     return initial[..., None] + np.pad(cumsum, [(0, 0), (1, 0)], mode="constant")
 
 
-def _fit_velocity(xy_disp: np.ndarray, headings: np.ndarray, dt: float, jerk_penalty: float):
-    b, m = headings.shape
-    y = xy_disp.reshape(b, -1)
-    col = np.zeros(y.shape)
-    col[:, 0::2] = np.cos(headings)
-    col[:, 1::2] = np.sin(headings)
-    below = np.repeat(np.tril(np.ones((m, m), dtype=bool)), 2, axis=0)  # step i moves with the first i+1 terms
-    a = np.where(below, (col * dt**2)[..., None], 0.0)
-    a[..., 0] = col * dt
+@functools.lru_cache(maxsize=8)
+def _velocity_normal_inverse(m: int, dt: float, jerk_penalty: float) -> np.ndarray:
+    """``(A^T A + P)^-1`` of the velocity fit, the same for every proposal: A's column j is ``(cos h_i, sin h_i)
+    * s_j`` in the steps i >= j, so ``(A^T A)[j, k] = s_j s_k (m - max(j, k))`` (``cos^2 + sin^2 = 1``)."""
+    s = _scales(m, dt)
+    idx = np.arange(m)
+    normal = np.outer(s, s) * (m - np.maximum(idx[:, None], idx[None, :]))
     # nuplan's "banded difference matrix": the second assignment OVERWRITES the first, so all but the
     # last +1 are lost and the "jerk" penalty mostly penalises accelerations. Reproduced on purpose.
     band = np.zeros((m - 2, m - 1))
@@ -63,31 +63,71 @@ def _fit_velocity(xy_disp: np.ndarray, headings: np.ndarray, dt: float, jerk_pen
     band[:, 1:] = eye
     band[:, :-1] = -eye
     r = np.block([np.zeros((m - 2, 1)), band])
-    x = _solve_normal(a, jerk_penalty * (r.T @ r), y)
+    out = np.linalg.inv(normal + jerk_penalty * (r.T @ r))
+    out.flags.writeable = False  # shared by every call (cached)
+    return out
+
+
+def _apply(matrix: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``rows @ matrix.T``, summed term after term: a row's result never depends on the other rows (BLAS
+    solves and products of many right-hand sides do, in the last bits, with the batch size)."""
+    out = rows[:, :1] * matrix[:, 0]
+    for j in range(1, rows.shape[1]):
+        out += rows[:, j:j + 1] * matrix[:, j]
+    return out
+
+
+def _fit_velocity(xy_disp: np.ndarray, headings: np.ndarray, dt: float, jerk_penalty: float):
+    """NAVSIM's regularised least squares ``(A^T A + P)^-1 A^T y`` of the initial velocity and the
+    accelerations; ``A^T y`` is a reverse running sum of each step's displacement along its heading.
+
+    The same normal equations as NAVSIM's ``pinv`` + ``einsum``, formed in closed form: the solution is the
+    least-squares one up to rounding."""
+    m = headings.shape[1]
+    along = np.cos(headings) * xy_disp[..., 0] + np.sin(headings) * xy_disp[..., 1]
+    rhs = _scales(m, dt) * _reverse_cumsum(along)
+    x = _apply(_velocity_normal_inverse(m, dt, jerk_penalty), rhs)
     return x[:, 0], x[:, 1:]
 
 
 def _fit_curvature(heading_disp: np.ndarray, velocity: np.ndarray, dt: float, penalty: float):
-    b, dim = heading_disp.shape
-    a = np.repeat(np.tri(dim)[None], b, axis=0)
-    a[:, :, 0] = velocity * dt
-    v2 = velocity * dt**2
-    a[:, 1:, 1:] *= v2[:, None, 1:].transpose(0, 2, 1)
-    q = penalty * np.eye(dim)
-    q[0, 0] = C.INITIAL_CURVATURE_PENALTY
-    x = _solve_normal(a, q, heading_disp)
+    """NAVSIM's regularised least squares of the initial curvature and the curvature rates.
+
+    With ``A = diag(v) L D`` (L: lower-triangular ones, D: the scales) the normal equations
+    ``(D L^T V L D + Q) x = A^T y`` become, for ``z = L D x`` (the curvature profile times dt), the
+    tridiagonal ``(V + L^-T D^-1 Q D^-1 L^-1) z = v * y`` (V = diag(v^2)): an exact substitution, so the
+    solution equals the least-squares one up to rounding. Solved for all rows at once by elimination along
+    the horizon (symmetric positive definite: no pivoting needed)."""
+    b, m = heading_disp.shape
+    s = _scales(m, dt)
+    q = np.full(m, penalty)
+    q[0] = C.INITIAL_CURVATURE_PENALTY
+    q = q / s**2
+    off = -q[1:]  # the (j, j + 1) and (j + 1, j) entries
+    diag = velocity**2 + np.append(q[:-1] + q[1:], q[-1])
+    z = _solve_tridiagonal(diag, off, velocity * heading_disp)
+    x = np.diff(z, axis=1, prepend=0.0) / s
     return x[:, 0], x[:, 1:]
 
 
-_FIT_BLOCK = 128  # proposals per least-squares batch: their design matrices stay in cache (a chunk's: ~50 MB)
+def _solve_tridiagonal(diag: np.ndarray, off: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Per row, the symmetric tridiagonal system with ``diag`` (B, m) and the shared ``off`` (m - 1,)."""
+    b, m = diag.shape
+    ratio = np.empty((b, max(m - 1, 0)))
+    y = np.empty((b, m))
+    pivot = diag[:, 0]
+    y[:, 0] = rhs[:, 0] / pivot
+    for i in range(1, m):
+        ratio[:, i - 1] = off[i - 1] / pivot
+        pivot = diag[:, i] - off[i - 1] * ratio[:, i - 1]
+        y[:, i] = (rhs[:, i] - off[i - 1] * y[:, i - 1]) / pivot
+    for i in range(m - 2, -1, -1):
+        y[:, i] -= ratio[:, i] * y[:, i + 1]
+    return y
 
 
 def velocity_curvature_profiles(poses: np.ndarray, dt: float = C.DT) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares velocity (B, N-1) and curvature (B, N-1) profiles of ``(B, N, 3)`` poses (rows are
-    independent: fitted in blocks of :data:`_FIT_BLOCK`)."""
-    if len(poses) > _FIT_BLOCK:
-        parts = [velocity_curvature_profiles(poses[i:i + _FIT_BLOCK], dt) for i in range(0, len(poses), _FIT_BLOCK)]
-        return np.concatenate([v for v, _ in parts]), np.concatenate([k for _, k in parts])
+    """Least-squares velocity (B, N-1) and curvature (B, N-1) profiles of ``(B, N, 3)`` poses."""
     diff = np.diff(poses, axis=1)
     xy_disp, heading_disp = diff[..., :2], normalize_angle(diff[..., 2])
     v0, accel = _fit_velocity(xy_disp, poses[:, :-1, 2], dt, C.JERK_PENALTY)
