@@ -175,8 +175,8 @@ class _CameraTables:
     fogged ground colour per ground ray."""
 
     ground: np.ndarray  # indices of the rays that meet the ground
-    sky: np.ndarray  # (P, 3) float
-    ground_rgb: np.ndarray  # (classes * G, 3) float: PALETTE colour fogged by the ray's depth, class-major
+    colors: np.ndarray  # (P + classes * G, 3) float: each ray's sky colour, then each class's PALETTE colour
+    #                     fogged by each ground ray's depth (class-major): row P + class * G + i of ground ray i
     azimuth: np.ndarray  # (P,) horizontal heading of each ray (ego frame)
     near_vertical: np.ndarray  # (P,) rays too steep for a heading (always tested)
 
@@ -197,7 +197,7 @@ def _tables(cam: Camera) -> _CameraTables:
         ground_rgb = (palette[:, None, :] * (1 - fog)[None] + SKY_HORIZON * fog[None]).reshape(-1, 3)
         azimuth = np.arctan2(grid.rays[:, 1], grid.rays[:, 0])
         near_vertical = np.hypot(grid.rays[:, 0], grid.rays[:, 1]) < 1e-6 * np.abs(grid.rays[:, 2])
-        tab = _TABLES[cam.config] = _CameraTables(g, sky, ground_rgb, azimuth, near_vertical)
+        tab = _TABLES[cam.config] = _CameraTables(g, np.concatenate([sky, ground_rgb]), azimuth, near_vertical)
     return tab
 
 
@@ -222,8 +222,6 @@ def render_front(
     grid = cam.ground_grid
     tab = _tables(cam)
     P = len(grid.rays)
-    labels = np.full(P, Label.SKY, dtype=np.uint8)
-    rgb = tab.sky.copy()
 
     g = tab.ground
     lab_g = np.full(len(g), Label.OFFROAD, dtype=np.uint8)
@@ -245,9 +243,11 @@ def render_front(
                 lab_g[idx[~bars]] = Label.ROAD
         on_line, code = layers.lines.classify(xy, 0.5 * foot, cells)
         lab_g[on_line] = code[on_line]
-    labels[g] = lab_g
-    rgb[g] = np.take(tab.ground_rgb, lab_g.astype(np.intp) * len(g) + np.arange(len(g)), axis=0)  # take: ~1.5x indexing
+    row = np.arange(P)  # each ray's row of tab.colors: its sky colour, or its ground class's
+    row[g] = P + lab_g.astype(np.intp) * len(g) + np.arange(len(g))
+    rgb = np.take(tab.colors, row, axis=0)  # one gather (np.take: ~1.5x indexing's speed)
 
+    front = None
     if boxes is not None and len(boxes.headings):
         t_box, k, face = _ray_boxes(cam, boxes)
         front = t_box < grid.ground_t  # ground_t is inf for sky rays
@@ -255,7 +255,6 @@ def render_front(
             col = boxes.colors[k[front]].astype(np.float64) * _FACE_SHADE[face[front]][:, None]
             fog_b = (np.clip(t_box[front] / cfg.max_range, 0.0, 1.0) ** 2 * 0.65)[:, None]
             rgb[front] = np.clip(col, 0, 255) * (1 - fog_b) + SKY_HORIZON * fog_b
-            labels[front] = Label.AGENT
 
     s = cfg.supersample
     H, W = cfg.height, cfg.width
@@ -267,4 +266,8 @@ def render_front(
     img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
     if not return_labels:
         return img
+    labels = np.full(P, Label.SKY, dtype=np.uint8)
+    labels[g] = lab_g
+    if front is not None:
+        labels[front] = Label.AGENT
     return img, labels.reshape(H, s, W, s).max(axis=(1, 3))
