@@ -60,7 +60,7 @@ def _choice_cdf(p: np.ndarray) -> list[float]:
 
 def _choose(rng: np.random.Generator, cdf: list[float]) -> int:
     """``rng.choice(len(cdf), p=p)`` for ``cdf = _choice_cdf(p)``: the same single uniform draw and index
-    (the first cumulative weight above it), without the call's ~30 us of argument checks."""
+    (the first cumulative weight above it), without the call's argument checks."""
     return bisect.bisect_right(cdf, rng.random())
 
 

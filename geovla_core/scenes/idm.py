@@ -55,6 +55,7 @@ def speed_profile(path: LanePath, default_limit: float, factor: float, params: I
     # backward pass: v[k] <= sqrt(v[k+1]^2 + 2 b ds)
     two_b_ds = 2.0 * params.b_comf * STEP_M
     vl = v.tolist()  # Python floats: ``x ** 2`` and math.sqrt are the same libm calls as numpy's scalars
+    # 2**-50 of v**2 is 4 ulps (x ** 2 rounds by half of one), so sqrt(v**2 + two_b_ds) >= v holds in floats
     if two_b_ds * 2.0 ** 50 > float(np.abs(v).max()) ** 2:
         # a sample no faster than its successor keeps its speed when the successor does (its cap exceeds
         # the successor's speed), so capping can start only where the speed drops

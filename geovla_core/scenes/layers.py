@@ -80,9 +80,11 @@ class _Grid:
         return np.floor((xy - self.origin) / CELL_M).astype(np.int64)
 
     def cells(self, xy: np.ndarray) -> np.ndarray:
-        """Flat index (row-major) of each point's cell, points outside the grid clipped onto its border."""
+        """Flat index (row-major) of each point's cell, points outside the grid clipped onto its border.
+        A NaN coordinate goes to the first row / column: border cells, outside every polygon and beyond
+        ``NEAR_CELLS`` of every line, as GEOS answers for NaN (its cast to int would wrap the index)."""
         rows, cols = self.shape
-        ij = np.floor((xy - self.origin) / CELL_M)
+        ij = np.nan_to_num(np.floor((xy - self.origin) / CELL_M), nan=-1.0, posinf=np.inf, neginf=-np.inf)
         col = np.clip(ij[:, 0], 0, cols - 1).astype(np.intp)
         row = np.clip(ij[:, 1], 0, rows - 1).astype(np.intp)
         return row * cols + col

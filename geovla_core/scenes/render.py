@@ -136,7 +136,7 @@ def _ray_boxes(cam: Camera, boxes: Boxes) -> tuple[np.ndarray, np.ndarray, np.nd
     t1 = np.where(np.isnan(t1), -np.inf, t1)
     t2 = np.where(np.isnan(t2), np.inf, t2)
     tmin, tmax = np.minimum(t1, t2), np.maximum(t1, t2)
-    # per pair over the 3 axes, column by column (a reduction along numpy's short last axis is ~20x slower)
+    # per pair over the 3 axes, column by column (a reduction along numpy's short last axis is much slower)
     t_near = np.maximum(np.maximum(tmin[:, 0], tmin[:, 1]), tmin[:, 2])
     t_far = np.minimum(np.minimum(tmax[:, 0], tmax[:, 1]), tmax[:, 2])
     hit = (t_near <= t_far) & (t_near > 1e-6)
@@ -245,7 +245,7 @@ def render_front(
         lab_g[on_line] = code[on_line]
     row = np.arange(P)  # each ray's row of tab.colors: its sky colour, or its ground class's
     row[g] = P + lab_g.astype(np.intp) * len(g) + np.arange(len(g))
-    rgb = np.take(tab.colors, row, axis=0)  # one gather (np.take: ~1.5x indexing's speed)
+    rgb = np.take(tab.colors, row, axis=0)  # one gather (np.take: faster than fancy indexing)
 
     front = None
     if boxes is not None and len(boxes.headings):
@@ -259,7 +259,7 @@ def render_front(
     s = cfg.supersample
     H, W = cfg.height, cfg.width
     sub = rgb.reshape(H, s, W, s, 3)
-    if s == 2:  # the sum in numpy's order for mean(axis=(1, 3)) (checked bitwise), 4x faster
+    if s == 2:  # the sum in numpy's order for mean(axis=(1, 3)) (checked bitwise), faster
         img = (((sub[:, 0, :, 0] + sub[:, 0, :, 1]) + sub[:, 1, :, 0]) + sub[:, 1, :, 1]) / 4
     else:
         img = sub.mean(axis=(1, 3))

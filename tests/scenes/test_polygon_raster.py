@@ -47,3 +47,19 @@ def test_a_cell_crossed_by_an_edge_is_never_answered_from_the_raster():
     state = _polygon_raster(tri, grid).reshape(grid.shape)
     xy = np.column_stack([np.linspace(0.3, 9.7, 5000), np.linspace(0.3, 0.31, 5000)])  # along the long edge
     assert (state.ravel()[grid.cells(xy)] == NEAR_EDGE).all()
+
+
+def test_non_finite_points_are_outside_like_geos():
+    p = _Polys.of([_polys(np.random.default_rng(7))])
+    lo, hi = shapely.bounds(p.geom)[:2], shapely.bounds(p.geom)[2:]
+    inside = shapely.get_coordinates(shapely.point_on_surface(p.geom))[0]
+    for pad in (0.0, 0.5):  # an odd and an even number of columns (the old cast wrapped differently)
+        grid = _Grid.around(lo, hi + pad)
+        fast = p.with_raster(grid)
+        bad = [np.nan, np.inf, -np.inf]
+        xy = np.array([(a, b) for a in bad + [inside[0]] for b in bad + [inside[1]]][:-1])
+        cells = grid.cells(xy)
+        assert ((cells >= 0) & (cells < grid.shape[0] * grid.shape[1])).all()
+        want = shapely.contains_xy(p.geom, xy[:, 0], xy[:, 1])
+        assert not want.any()
+        np.testing.assert_array_equal(fast.contains(xy, cells), want)
