@@ -47,7 +47,10 @@ class Executor:
 
     name = "executor"
 
-    def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[Any]:
+    def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any],
+            here: Callable[[Any], Any] | None = None) -> Iterator[Any]:
+        """``fn(task)`` for every task, in task order. ``here``: a function giving the same result as ``fn``
+        that an executor may call instead for a task it runs in this process (one that runs none ignores it)."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -77,7 +80,7 @@ class LocalExecutor(Executor):
     ``caller_share``: this process takes one worker's share (tasks ``i % workers == 0``) and only
     ``workers - 1`` processes are started. The caller is already warm and its memory is its own, while a
     forked worker pays copy-on-write faults on everything it writes; it runs its tasks while the workers run
-    theirs, so ``map`` returns only after this process's share is done."""
+    theirs: the iterator ``map`` returns runs this process's tasks as it is consumed, in task order."""
 
     name = "local"
 
@@ -259,7 +262,9 @@ class RayExecutor(Executor):
             self._started = True
         self._remote: dict[Callable, Any] = {}
 
-    def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any]) -> Iterator[Any]:
+    def map(self, fn: Callable[[Any], Any], tasks: Sequence[Any],
+            here: Callable[[Any], Any] | None = None) -> Iterator[Any]:
+        """Every task on the cluster (``here`` is not used: no task runs in this process)."""
         remote = self._remote.get(fn)
         if remote is None:
             remote = self._remote[fn] = self._ray.remote(fn)

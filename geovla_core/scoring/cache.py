@@ -18,7 +18,8 @@ import numpy as np
 
 from .scene import ScoringScene
 
-CACHE_VERSION = "pdms-v1.1-geovla-2"
+# part of every fingerprint: bump it whenever the scorer's numbers may change in any bit (simulation, metrics)
+CACHE_VERSION = "pdms-v1.1-geovla-3"
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
 

@@ -228,7 +228,9 @@ def _inside_rectangles(x: np.ndarray, y: np.ndarray, rect: np.ndarray) -> np.nda
 
 
 _BLOCK = 1 << 15  # elements per block of :func:`_inside_rectangles`
-_BLOCK_POINTS = 2048 * 48  # (window, polygon) pairs times columns per block of :func:`ego_areas_of_maps`
+# (window, polygon) pairs times columns per block of :func:`ego_areas_of_maps`: 2,048 pairs of 8-box windows
+# of 6 points (the block size the blocked candidate stage was tuned with), whatever the column range
+_BLOCK_POINTS = 2048 * 8 * 6
 
 
 def _flags(n: int, idx: np.ndarray) -> np.ndarray:

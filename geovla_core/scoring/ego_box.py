@@ -80,7 +80,6 @@ def ring_polygons(rings: np.ndarray) -> np.ndarray:
     return out.reshape(rings.shape[:-2])
 
 
-
 def _rectangle_frames(corners: np.ndarray) -> tuple[np.ndarray, ...]:
     """Centre, unit axes (along, across) and half extents of ``(n, 4, 2)`` FL, RL, RR, FR box corners."""
     center = (corners[:, FRONT_LEFT] + corners[:, REAR_RIGHT]) / 2.0

@@ -7,8 +7,9 @@ scores. A scene that cannot be scored (no prediction, a malformed trajectory, an
 counted invalid with its reason and left out of the means; predictions for unknown scene tokens are an error.
 
 Speed: scenes are scored in chunks; the proposals of a whole chunk are simulated in one batch, the
-reference work of each scene is cached (in memory and optionally on disk, :mod:`.cache`), and chunks run
-on persistent worker processes when ``workers > 1`` or on Ray (:mod:`geovla_core.executors`).
+reference work of each scene is cached (in memory and optionally on disk, :mod:`.cache`), and with
+``workers > 1`` this process and ``workers - 1`` persistent worker processes share the chunks (or Ray runs
+them, :mod:`geovla_core.executors`).
 """
 
 from __future__ import annotations
@@ -323,8 +324,8 @@ def _worker(args: tuple) -> list[SceneScore]:
 @contextlib.contextmanager
 def _existing_objects_frozen():
     """Leave the objects that exist when a ``score()`` call starts (the loaded scenes, the caller's data) out
-    of the garbage collections the call triggers: a full collection walks every tracked object (0.12 s with
-    960 scenes loaded, over a tenth of scoring them), and scoring makes no garbage of them. Not where objects
+    of the garbage collections the call triggers: a full collection walks every tracked object (with many
+    scenes loaded, a sizeable share of scoring them), and scoring makes no garbage of them. Not where objects
     are frozen already (a forked worker): ``gc.unfreeze()`` would undo that freeze too."""
     if gc.get_freeze_count():
         yield
@@ -344,7 +345,9 @@ class PDMScorer:
     With the local executor, ``workers=N`` is this process and N - 1 worker processes: this process scores
     one share of the chunks itself. Worker processes start on the first ``score()`` that needs them and stay
     alive (with their per-scene memo) until :meth:`close` or the end of a ``with`` block; chunk ``i`` always
-    goes to the same process.
+    goes to the same process. A hard crash while this process scores its share (a segfault in a native
+    library, the out-of-memory killer) ends this process, as with ``workers=1``; one in a worker process is
+    one :class:`~geovla_core.executors.ExecutorError`. A scorer is not meant to be shared between threads.
     """
 
     name = "pdms"
@@ -360,13 +363,19 @@ class PDMScorer:
         self.progress = progress
         self.planner = planner or ReferencePlannerConfig()
         self.keep_states = keep_states
-        self._memo: dict = {}
+        self._memos: dict[str, dict] = {}  # one per reference-planner config, as in the workers
         self._forked: tuple | None = None  # (executor generation, call, scenes) the running workers inherited
         self._owns_executor = not isinstance(executor, Executor)
         self._executor_spec = executor
         self._executor: Executor | None = executor if isinstance(executor, Executor) else None
         if isinstance(executor, str) and executor != "local":
             self._executor = get_executor(executor, self.workers, affinity=True)
+
+    @property
+    def _memo(self) -> dict:
+        """This process's per-scene memo for the current ``planner`` (keyed like the workers' memos, so a
+        changed ``planner`` replans in every process alike)."""
+        return self._memos.setdefault(repr(self.planner), {})
 
     @property
     def executor(self) -> Executor:
@@ -427,9 +436,8 @@ class PDMScorer:
         chunks = [_Inherited(call, a, b) if call is not None else jobs[a:b] for a, b in bounds]
         tasks = [(c, [j.prediction for j in jobs[a:b]] if reuse else None, self.cache_dir, self.planner,
                   self.keep_states) for c, (a, b) in zip(chunks, bounds)]
-        here = {"here": functools.partial(_score_here, memo=self._memo)} if isinstance(ex, LocalExecutor) else {}
         try:
-            results = ex.map(_worker, tasks, **here)
+            results = ex.map(_worker, tasks, here=functools.partial(_score_here, memo=self._memo))
             # what the workers now hold: shipped chunks make them drop what they inherited
             self._forked = None if call is None else (ex.generation, call, [j.scene for j in jobs])
             for res in results:

@@ -162,7 +162,7 @@ class _Tracker:
     to a few multiply-adds; the terms are summed in einsum's order (zero terms dropped, which is exact), so
     results agree with NAVSIM's to rounding level while avoiding ~2,000 small einsum calls per scene.
     Arrays over the horizon are horizon-major, ``(horizon, rows)``: the sequential sums over the horizon
-    then run row after row over all proposals (``np.cumsum`` along a short last axis is ~8x slower).
+    then run row after row over all proposals (``np.cumsum`` along a short last axis is several times slower).
     """
 
     def __init__(self, proposals: np.ndarray, dt: float = C.DT):

@@ -130,3 +130,18 @@ def test_a_cold_batch_of_one_chunk_uses_the_workers_a_given_reference_one_does_n
     with PDMScorer(workers=2) as scorer:  # the given-reference path of the same size stays in process
         scorer.score(given, {s.token: preds[s.token] for s in given})
         assert scorer.executor.worker_pids() == []
+
+
+def test_a_changed_planner_replans_in_this_process_share_as_in_the_workers(scenes_preds):
+    scenes, preds = scenes_preds
+    cold = [dataclasses.replace(s, reference_trajectory=None) for s in scenes[:8]]
+    preds = {s.token: preds[s.token] for s in cold}
+    other = dataclasses.replace(pdms.ReferencePlannerConfig(), speed_limit_fractions=(0.3,), lateral_offsets=())
+    with PDMScorer(workers=2, chunk_size=2) as scorer:
+        scorer.score(cold, preds)
+        scorer.planner = other
+        again = scorer.score(cold, preds)
+    want = PDMScorer(planner=other).score(cold, preds)
+    assert any(a.ep != b.ep or a.score != b.score
+               for a, b in zip(PDMScorer().score(cold, preds).scenes, want.scenes))  # the planners differ here
+    _same(again, want)
