@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from effect_setup import add_data_args, build_data
+from effect_setup import add_data_args, build_data, run_example
 
 
 def tokenizer_losses(tok, dataset, indices=None, limit: int = 200) -> dict[str, float]:
@@ -64,4 +64,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_example(main)

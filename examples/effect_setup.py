@@ -12,11 +12,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 HELD_OUT_MAPS, SAME_MAPS = "held-out maps", "training maps, new scenes"
+
+
+def run_example(main: Any) -> None:
+    """Run an effect example's ``main``: a geovla error (data too small for a Geo-QA category, a bad option
+    value) is one line on stderr and exit status 1, as from the ``geovla`` command."""
+    from geovla_core.errors import GeovlaError
+
+    try:
+        main()
+    except GeovlaError as exc:
+        sys.exit(f"{Path(sys.argv[0]).name}: error: {exc}")
 
 
 def add_data_args(ap: argparse.ArgumentParser, out: str) -> None:

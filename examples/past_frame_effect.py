@@ -20,7 +20,7 @@ import json
 import os
 import time
 
-from effect_setup import add_data_args, build_data
+from effect_setup import add_data_args, build_data, run_example
 
 WITH, WITHOUT = "with the t-1 s frame", "without the t-1 s frame"
 
@@ -62,4 +62,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_example(main)

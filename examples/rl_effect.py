@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from effect_setup import add_data_args, build_data
+from effect_setup import add_data_args, build_data, run_example
 
 
 def main() -> None:
@@ -77,4 +77,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_example(main)

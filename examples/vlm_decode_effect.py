@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from effect_setup import add_data_args, build_data
+from effect_setup import add_data_args, build_data, run_example
 
 VARIANTS = {"separate": ("separate decoder", {}), "vlm": ("VLM decodes", {"decode_with_backbone": True}),
             "vlm-lora": ("VLM decodes + decoder-LoRA r16", {"decode_with_backbone": True, "decoder_lora_rank": 16})}
@@ -100,4 +100,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_example(main)

@@ -411,9 +411,11 @@ class PDMScorer:
             raise PredictionError(f"{len(unknown)} prediction(s) name unknown scene tokens, e.g. {unknown[:5]}")
         jobs = [_Job(s, predictions.get(s.token)) for s in scene_list]
         bar = _progress(len(jobs), self.progress)
-        with _existing_objects_frozen():
-            out = self._score_jobs(jobs, bar)
-        bar.close()
+        try:
+            with _existing_objects_frozen():
+                out = self._score_jobs(jobs, bar)
+        finally:  # a failed call (a killed worker) must not leave a half-drawn bar
+            bar.close()
         if not self.keep_states:
             for s in out:
                 s.details.pop("simulated_states", None)
