@@ -295,6 +295,13 @@ def _score_here(args: tuple, memo: dict) -> list[SceneScore]:
     """A chunk the scoring process runs itself (its share beside the workers), with the scorer's memo."""
     chunk, _, cache_dir, planner, keep_states = args
     jobs = _INHERITED[chunk.call][chunk.start:chunk.stop] if isinstance(chunk, _Inherited) else chunk
+    return _score_on_thread(jobs, cache_dir, planner, keep_states, memo)
+
+
+def _score_on_thread(jobs: list[_Job], cache_dir: str | None, planner: ReferencePlannerConfig, keep_states: bool,
+                     memo: dict) -> list[SceneScore]:
+    """:func:`score_chunk` of a share's chunk on this process's scoring thread, as a worker and this process
+    both run it."""
     return _without_states(_on_scoring_thread(score_chunk, jobs, cache_dir, planner, memo=memo), keep_states)
 
 
@@ -317,8 +324,7 @@ def _worker_jobs(chunk: _Inherited | list[_Job], predictions: list | None) -> li
 def _worker(args: tuple) -> list[SceneScore]:
     chunk, predictions, cache_dir, planner, keep_states = args
     jobs = _worker_jobs(chunk, predictions)
-    memo = _WORKER_MEMOS.setdefault(repr(planner), {})
-    return _without_states(_on_scoring_thread(score_chunk, jobs, cache_dir, planner, memo=memo), keep_states)
+    return _score_on_thread(jobs, cache_dir, planner, keep_states, _WORKER_MEMOS.setdefault(repr(planner), {}))
 
 
 @contextlib.contextmanager
@@ -416,10 +422,7 @@ class PDMScorer:
                 out = self._score_jobs(jobs, bar)
         finally:  # a failed call (a killed worker) must not leave a half-drawn bar
             bar.close()
-        if not self.keep_states:
-            for s in out:
-                s.details.pop("simulated_states", None)
-        return PDMSResult(out)
+        return PDMSResult(_without_states(out, self.keep_states))
 
     def _score_jobs(self, jobs: list[_Job], bar) -> list[SceneScore]:
         out: list[SceneScore] = []
