@@ -185,12 +185,8 @@ class Observation:
             inp, ent = inp[near], ent[near]
         if len(inp) == 0:
             return empty, empty
-        if geoms.dtype == object:
-            cand = geoms[inp]
-            shapely.prepare(cand)
-            hit = shapely.intersects(cand, self.polygons_of(ent))
-        else:
-            hit = self._rings_intersect(geoms[inp], ent)
+        rings = geoms.dtype != object  # closed ego rings, not GEOS polygons
+        hit = self._rings_intersect(geoms[inp], ent) if rings else self._geos_intersects(geoms[inp], ent)
         order = np.lexsort((ent[hit], inp[hit]))
         return inp[hit][order], ent[hit][order]
 
@@ -200,7 +196,10 @@ class Observation:
         hit, decided = separating_axis_test(rings[:, :4], self.entry_coords[entries, :4])
         todo = np.flatnonzero(~decided)
         if len(todo):
-            cand = ring_polygons(rings[todo])
-            shapely.prepare(cand)
-            hit[todo] = shapely.intersects(cand, self.polygons_of(entries[todo]))
+            hit[todo] = self._geos_intersects(ring_polygons(rings[todo]), entries[todo])
         return hit
+
+    def _geos_intersects(self, polygons: np.ndarray, entries: np.ndarray) -> np.ndarray:
+        """GEOS ``intersects`` of each ego polygon ``polygons[i]`` (prepared here) with entry ``entries[i]``'s."""
+        shapely.prepare(polygons)
+        return shapely.intersects(polygons, self.polygons_of(entries))
