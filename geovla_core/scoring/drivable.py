@@ -280,7 +280,9 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
     # the window's points a polygon matters for are one column range (centres, corners, rear axles): corners
     # for lanes and drivable polygons, centres also for on-route lanes, rear axles also for intersections;
     # the pairs grouped by range, in blocks whose temporaries stay in cache (for a chunk they are tens of MB)
-    ranges, range_of = _column_ranges(maps, win.boxes)
+    is_lane, is_drv, is_route, is_inter = (np.concatenate([getattr(m, f) for m in maps])
+                                           for f in ("is_lane", "is_drivable", "is_route", "is_intersection"))
+    ranges, range_of = _column_ranges(is_lane, is_drv, is_route, is_inter, win.boxes)
     order = np.argsort(range_of[gg], kind="stable")
     pp, gg = pp[order], gg[order]
     ends = np.searchsorted(range_of[gg], np.arange(len(ranges) + 1))
@@ -294,10 +296,6 @@ def ego_areas_of_maps(maps: list[DrivableMap], coords: list[np.ndarray], rear_ax
         point_idx, poly_idx = (np.concatenate(v) for v in zip(*parts))
     else:
         point_idx = poly_idx = np.empty(0, dtype=np.int64)
-    lane_l, drv_l, route_l, inter_l = ([getattr(m, f) for m in maps]
-                                       for f in ("is_lane", "is_drivable", "is_route", "is_intersection"))
-    is_lane, is_drv, is_route, is_inter = (np.concatenate(v) if v else np.empty(0, dtype=bool)
-                                           for v in (lane_l, drv_l, route_l, inter_l))
     box, which = point_idx // _POINTS_PER_BOX, point_idx % _POINTS_PER_BOX
     corner = which < 4
 
@@ -383,12 +381,12 @@ class _Windows:
         return (box * _POINTS_PER_BOX + self.col_which[col])[hit], gb[pair][hit]
 
 
-def _column_ranges(maps: list[DrivableMap], wb: int) -> tuple[list[tuple[int, int]], np.ndarray]:
+def _column_ranges(lane: np.ndarray, drv: np.ndarray, route: np.ndarray, inter: np.ndarray, wb: int
+                   ) -> tuple[list[tuple[int, int]], np.ndarray]:
     """The column ranges of :class:`_Windows` that polygons are tested against (plain: corners; on-route lane:
     centres and corners; intersection: corners and rear axles; the last, empty: unused), and each polygon's
-    range. A hit the flags do not use (say, a centre in an intersection) is ignored by the reduction."""
-    lane, drv, route, inter = (np.concatenate([getattr(m, f) for m in maps])
-                               for f in ("is_lane", "is_drivable", "is_route", "is_intersection"))
+    range, from the polygons' lane, drivable, route and intersection flags. A hit the flags do not use (say, a
+    centre in an intersection) is ignored by the reduction."""
     ranges = [(wb, 5 * wb), (0, 5 * wb), (wb, 6 * wb), (0, 6 * wb), (0, 0)]
     range_of = route.astype(np.int64) + 2 * inter
     range_of[~(lane | drv | route | inter)] = len(ranges) - 1
