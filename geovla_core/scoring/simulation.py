@@ -211,14 +211,7 @@ class _Tracker:
                  curvature: np.ndarray) -> np.ndarray:
         dt = self.dt
         # the velocity over the horizon: v0 plus the running sum of the constant acceleration command
-        velocity = np.empty(curvature.shape)
-        velocity[0] = v0 + 0.0
-        step = accel * dt
-        gain = step.copy()
-        for k in range(1, len(velocity)):
-            np.add(v0, gain, out=velocity[k])
-            if k + 1 < len(velocity):
-                gain += step
+        velocity = v0 + _running(np.broadcast_to(accel * dt, curvature.shape))
         vd = velocity * dt  # A[0, 1] of each step matrix
         w = vd / C.EGO_WHEEL_BASE  # A[1, 2] (velocity * dt / wheel base)
         c = -velocity * curvature * dt  # affine heading term
