@@ -15,7 +15,7 @@ Marking rules (maps often leave line types unknown):
 from __future__ import annotations
 
 import weakref
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -127,7 +127,7 @@ class _LineClasses:
     label: np.ndarray  # class code of each sample
     half_width: np.ndarray  # per class code
     points: np.ndarray | None = None  # the samples
-    level: np.ndarray | None = None  # per cell of the map's grid, see _near_levels
+    level: np.ndarray | None = None  # per cell of the map's grid, see _near_levels (set by on_grid)
 
     @classmethod
     def of(cls, classes: list[tuple[int, float, list[np.ndarray]]]) -> "_LineClasses":
@@ -143,6 +143,10 @@ class _LineClasses:
             return cls(None, np.zeros(0, np.uint8), half)
         pts = np.concatenate(pts)
         return cls(cKDTree(pts), np.concatenate(lab), half, pts)
+
+    def on_grid(self, grid: _Grid) -> "_LineClasses":
+        """These classes with the near-line raster of ``grid`` (what :meth:`classify`'s ``cells`` index)."""
+        return replace(self, level=None if self.points is None else _near_levels(grid, self.points))
 
     def classify(self, xy: np.ndarray, footprint_half: np.ndarray, cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(mask, code)``: points that lie on a painted line, and the line's class code (valid where
@@ -334,10 +338,8 @@ def _build(rmap: RoadMap) -> MapLayers:
                              (LABEL_DASHED, MARKING_WIDTH_M, dashes), (LABEL_SOLID, MARKING_WIDTH_M, solid)])
     drivable_p, walk_p = _Polys.of(drivable), _Polys.of(walk)
     grid = _grid_around([drivable_p.geom, walk_p.geom], lines.points)
-    if lines.points is not None:
-        lines.level = _near_levels(grid, lines.points)
     return MapLayers(
-        drivable=drivable_p.with_raster(grid), walkway=walk_p.with_raster(grid), lines=lines, grid=grid,
+        drivable=drivable_p.with_raster(grid), walkway=walk_p.with_raster(grid), lines=lines.on_grid(grid), grid=grid,
         crosswalks=crosswalks, dashed_full=dashed_full, solid_lines=solid,
     )
 
