@@ -248,17 +248,13 @@ def main() -> None:
         b = min(r[0] + r[1] for r in results[False]["child"])
         print(f"forked child, {args.child} cold scenes, user + system s (min of {args.repeat}): A {a:.3f}  B {b:.3f}  "
               f"A/B {a / b:.3f}")
-    if cold:
+    for key, ran, scenes in (("fresh", cold, f"{args.cold} cold"), ("given", given, f"{args.given} given-reference")):
+        if not ran:
+            continue
         for i, what in ((0, "wall scenes/s"), (1, "scenes/CPU-s")):
-            a = max(r[i] for r in results[True]["fresh"])
-            b = max(r[i] for r in results[False]["fresh"])
-            print(f"fresh {args.workers} workers, {args.cold} cold scenes, {what} (best of {args.repeat}): "
-                  f"A {a:.1f}  B {b:.1f}  B/A {b / a:.3f}")
-    if given:
-        for i, what in ((0, "wall scenes/s"), (1, "scenes/CPU-s")):
-            a = max(r[i] for r in results[True]["given"])
-            b = max(r[i] for r in results[False]["given"])
-            print(f"fresh {args.workers} workers, {args.given} given-reference scenes, {what} (best of {args.repeat}): "
+            a = max(r[i] for r in results[True][key])
+            b = max(r[i] for r in results[False][key])
+            print(f"fresh {args.workers} workers, {scenes} scenes, {what} (best of {args.repeat}): "
                   f"A {a:.1f}  B {b:.1f}  B/A {b / a:.3f}")
     print(f"load average at end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
